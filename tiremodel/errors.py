@@ -1,0 +1,118 @@
+"""The error hierarchy of the toolkit.
+
+Every error the toolkit raises on purpose derives from :class:`TireModelError`,
+so a caller can catch the toolkit's errors without catching programming errors.
+Errors about input refine :class:`ValueError` (as pint's ``DimensionalityError``
+does), so code written against the standard library still catches them. Each
+carries the offending values as fields and renders as one line.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+__all__ = [
+    "TireModelError",
+    "ParameterError",
+    "ScenarioError",
+    "ExtrapolationError",
+    "InconsistentStateError",
+    "SolverError",
+]
+
+
+class TireModelError(Exception):
+    """Base class of every error raised on purpose by the toolkit."""
+
+
+class ParameterError(TireModelError, ValueError):
+    """A block parameter breaks a rule of tire-model.md, section 1.
+
+    Parameters
+    ----------
+    name : str
+        Program usage name of the parameter (``"tire_radius"``).
+    value : Any
+        The value as the user gave it.
+    rule : str
+        What is wrong, in words (``"must be > 0"``).
+    """
+
+    def __init__(self, name: str, value: Any, rule: str) -> None:
+        self.name = name
+        self.value = value
+        self.rule = rule
+        super().__init__(f"{name} = {value!r}: {rule}")
+
+
+class ScenarioError(TireModelError, ValueError):
+    """A scenario file cannot be read: missing, bad TOML, unknown key, wrong unit.
+
+    Parameters
+    ----------
+    message : str
+        What is wrong, naming the key or the time.
+    file : str, optional
+        The scenario file; prefixed to the message when given.
+    key : str, optional
+        The dotted key (``"vehicle.mass"``) that is wrong.
+    """
+
+    def __init__(self, message: str, file: str | None = None, key: str | None = None) -> None:
+        self.file = file
+        self.key = key
+        self.reason = message
+        prefix = f"{file}: " if file else ""
+        super().__init__(prefix + message)
+
+
+class ExtrapolationError(TireModelError):
+    """The kinetic-friction table was left under ``friction_extrapolation_type = Error``.
+
+    Parameters
+    ----------
+    time : float
+        Simulation time [s] at which the slip left the table.
+    slip : float
+        The slip value (relative [-] or absolute [rad/s]) that left the table.
+    table_range : tuple of float
+        The first and last breakpoint of ``slip_vector``.
+    """
+
+    def __init__(self, time: float, slip: float, table_range: tuple[float, float]) -> None:
+        self.time = time
+        self.slip = slip
+        self.table_range = table_range
+        lo, hi = table_range
+        super().__init__(
+            f"t = {time:.6g} s: slip {slip:.6g} is outside the kinetic friction table "
+            f"range [{lo:.6g}, {hi:.6g}] (friction_extrapolation_type = Error)"
+        )
+
+
+class InconsistentStateError(TireModelError, ValueError):
+    """The initial state contradicts ``initial_traction_state``.
+
+    Raised when the tire is said to be initially in traction but its slip
+    velocity is outside the traction tolerance, or the force needed to hold
+    traction exceeds the static limit.
+    """
+
+
+class SolverError(TireModelError, RuntimeError):
+    """An integrator or optimiser failed; the message names the time and the solver status.
+
+    Parameters
+    ----------
+    message : str
+        What failed, with the time and status.
+    time : float, optional
+        Simulation time [s] reached before the failure.
+    status : str, optional
+        The solver's own status string.
+    """
+
+    def __init__(self, message: str, time: float | None = None, status: str | None = None) -> None:
+        self.time = time
+        self.status = status
+        super().__init__(message)

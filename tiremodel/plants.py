@@ -1,0 +1,627 @@
+"""Plants the tire sits in: the quarter car with its friction brake, and the test rig.
+
+A plant turns the tire's functions (:mod:`tiremodel.tire`) into the hybrid DAE of
+tire-model.md, sections 3, 6 and 8, as named CasADi functions of
+
+- ``t``: time since the start of the current input segment [s];
+- ``X``: the differential states (:attr:`PlantModel.state_names`), SI units,
+  with the discrete state (tire mode code, brake state) carried as states of
+  zero derivative so that IDAS's event transitions can change them;
+- ``Z``: the algebraic states, the road force F_x [kN] and the axle torque T [kN*m];
+- ``U``: the inputs of the segment, each channel as a value and a slope,
+  ``[T, dT/dt, N, dN/dt, mu_s, dmu_s/dt, mu_k, dmu_k/dt]``.
+
+The hybrid engine (:mod:`tiremodel.hybrid`) never writes an equation: it calls
+these functions. The guards are closed-form functions of t, X and U (never of
+Z, which IDAS cannot take in an event indicator) and are positive while the
+mode holds.
+
+Tire mode codes (a refinement of :class:`~tiremodel.options.Mode`):
+``0`` traction; ``+1``/``-1`` slipping outside the traction tolerance band on
+the side v_s > 0 / v_s < 0; ``+2``/``-2`` slipping inside the band;
+``FROZEN`` after a run has ended (all derivatives zero).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import casadi as ca
+import numpy as np
+
+from .errors import ParameterError
+from .options import Extrapolation
+from .profiles import Profile
+from .tire import Tire
+
+__all__ = [
+    "GRAVITY",
+    "FROZEN",
+    "CHANNELS",
+    "Guard",
+    "VehicleParameters",
+    "PlantModel",
+    "QuarterCar",
+    "TestRig",
+]
+
+GRAVITY = 9.80665
+"""Standard gravity [m/s^2]."""
+
+FROZEN = 9
+"""Tire mode code of a run that has ended (stopped, or stopped by an error)."""
+
+CHANNELS = ("T", "N", "mu_s", "mu_k")
+"""Input channels of a quarter car, in the order of ``U``; the rig has ``V_x`` and ``Omega`` too."""
+
+
+class Guard:
+    """Indices of the zero-crossing indicators (all positive while the mode holds)."""
+
+    BREAKAWAY = 0  # traction: F_s - |F_req|
+    UNLOAD = 1  # traction: N - F_vertical_threshold
+    ENTER_BAND = 2  # slipping outside the band: sigma*v_s - v_tol
+    LEAVE_BAND = 3  # slipping inside the band: v_tol - sigma*v_s
+    REVERSE = 4  # slipping inside the band: sigma*v_s
+    LOCK = 5  # slipping inside the band: |F_req| - F_s
+    TABLE = 6  # slipping, extrapolation Error: distance of S to the table's ends
+    BRAKE_TURN = 7  # wheel turning in direction b: b*Omega
+    BRAKE_HOLD = 8  # brake holding: |T| - |T_hold| under a brake demand
+    STOP = 9  # stop_when = "stopped": V_x
+    FIRST_STEP = 10  # then one per step of a profile over distance: x_k - x
+    NAMES = (
+        "breakaway",
+        "normal force below threshold",
+        "enter traction band",
+        "leave traction band",
+        "slip reversal",
+        "lock",
+        "table range",
+        "wheel stops turning",
+        "brake releases",
+        "stopped",
+    )
+
+
+@dataclass(frozen=True)
+class VehicleParameters:
+    """The quarter car of tire-model.md, section 8.
+
+    Parameters
+    ----------
+    mass : float
+        The share of the vehicle mass on this wheel [kg], > 0.
+    wheel_inertia : float
+        Wheel, hub and driveline inertia on the axle [kg*m^2], > 0 (the tire's
+        own ``I_tire`` comes on top when tread inertia is enabled).
+    drag_area : float
+        Aerodynamic Cd*A share [m^2], >= 0; drag is 0.5*rho*Cd*A*V_x*|V_x|.
+    air_density : float
+        [kg/m^3], > 0.
+    grade : float
+        Road grade, rise over run [-], positive uphill; the road angle is atan(grade).
+    """
+
+    mass: float = 400.0
+    wheel_inertia: float = 1.0
+    drag_area: float = 0.0
+    air_density: float = 1.2
+    grade: float = 0.0
+
+    def __post_init__(self) -> None:
+        for name in ("mass", "wheel_inertia", "air_density"):
+            value = getattr(self, name)
+            if not (math.isfinite(value) and value > 0):
+                raise ParameterError(name, value, "must be > 0")
+        if not (math.isfinite(self.drag_area) and self.drag_area >= 0):
+            raise ParameterError("drag_area", self.drag_area, "must be >= 0")
+        if not math.isfinite(self.grade):
+            raise ParameterError("grade", self.grade, "must be finite")
+
+    @property
+    def angle(self) -> float:
+        """Road angle [rad]."""
+        return math.atan(self.grade)
+
+    @property
+    def default_normal_force(self) -> float:
+        """m*g*cos(angle) [N], the normal force when the scenario says ``"auto"``."""
+        return self.mass * GRAVITY * math.cos(self.angle)
+
+
+@dataclass
+class PlantModel:
+    """The named CasADi functions of a plant, as the hybrid engine uses them.
+
+    Attributes
+    ----------
+    name : str
+    state_names : tuple of str
+        Names of the entries of X (SI units).
+    channels : tuple of str
+        Input channels; U holds a value and a slope for each.
+    dae : casadi.Function
+        (t, X, Z, U) -> (ode, alg).
+    guards : casadi.Function
+        (t, X, U) -> g, positive while the mode holds (see :class:`Guard`).
+    info : casadi.Function
+        (t, X, U) -> the closed-form quantities the mode machine decides with.
+    outputs : casadi.Function
+        (t, X, Z, U) -> the named output signals.
+    lock_reset : casadi.Function
+        X -> X after the plastic impulse of locking (tire-model.md, section 6).
+    brake_lock : casadi.Function
+        X -> X with the wheel held at Omega = 0.
+    z_guess : casadi.Function
+        (t, X, U) -> a consistent Z for the current mode.
+    stored_energy : casadi.Function
+        X -> kinetic, spring and potential energy [J] (the energy balance's left side).
+    abstol : numpy.ndarray
+        Absolute tolerance per state.
+    force_scale, torque_scale : float
+        Scales of Z [N per unit, N*m per unit].
+    """
+
+    name: str
+    state_names: tuple[str, ...]
+    channels: tuple[str, ...]
+    dae: ca.Function
+    guards: ca.Function
+    info: ca.Function
+    outputs: ca.Function
+    lock_reset: ca.Function
+    brake_lock: ca.Function
+    z_guess: ca.Function
+    stored_energy: ca.Function
+    abstol: np.ndarray
+    force_scale: float
+    torque_scale: float
+    distance_steps: tuple[float, ...] = field(default=())
+    has_brake: bool = True
+    can_lock: bool = True
+
+    def index(self, name: str) -> int:
+        """Position of state ``name`` in X."""
+        return self.state_names.index(name)
+
+
+def _sign(c: ca.SX) -> ca.SX:
+    return ca.if_else(c > 0, 1.0, -1.0)
+
+
+class _PlantBuilder:
+    """Shared construction of the quarter car and the test rig."""
+
+    rig = False
+
+    def __init__(
+        self,
+        tire: Tire,
+        *,
+        distance_profiles: dict[str, Profile] | None = None,
+        stop_when_stopped: bool = False,
+    ) -> None:
+        self.tire = tire
+        self.distance_profiles = dict(distance_profiles or {})
+        self.stop_when_stopped = stop_when_stopped
+        p = tire.params
+        self.compliance = p.enable_compliance
+        self.inertia = p.enable_inertia and p.enable_compliance
+        names = ["x"]
+        if not self.rig:
+            names += ["V_x", "Omega"]
+        if self.compliance:
+            names.append("u")
+        if self.inertia:
+            names.append("Omega_t")
+        names += ["W_axle", "E_friction", "E_rolling", "E_drag", "E_damper", "tire_mode", "brake"]
+        self.state_names = tuple(names)
+        self.channels = CHANNELS + (("V_x", "Omega") if self.rig else ())
+
+    # -- helpers --------------------------------------------------------------------------
+    def _unpack(self, t: ca.SX, X: ca.SX, U: ca.SX) -> dict[str, ca.SX]:
+        s = {name: X[i] for i, name in enumerate(self.state_names)}
+        for k, ch in enumerate(self.channels):
+            s["in_" + ch] = U[2 * k] + U[2 * k + 1] * t
+            s["slope_" + ch] = U[2 * k + 1]
+        for ch, prof in self.distance_profiles.items():
+            s["in_" + ch] = prof.symbolic(s["x"])
+            s["slope_" + ch] = ca.SX(0.0)
+        if self.rig:
+            s["V_x"] = s["in_V_x"]
+            s["Omega"] = s["in_Omega"]
+        return s
+
+    def _resistances(self, s: dict[str, ca.SX]) -> ca.SX:
+        """Rolling resistance, drag and grade force on the hub [N] (rig: rolling only)."""
+        return self.tire.rolling_resistance(s["V_x"], s["in_N"])
+
+    def _equations(self, t: ca.SX, X: ca.SX, U: ca.SX, Z: ca.SX | None) -> dict[str, ca.SX]:
+        """Every quantity of the plant; with Z=None the closed-form traction force is used."""
+        p = self.tire.params
+        r = p.tire_radius
+        k, c = p.k_longitudinal, p.C_longitudinal
+        s = self._unpack(t, X, U)
+        V, W = s["V_x"], s["Omega"]
+        code, b = s["tire_mode"], s["brake"]
+        # the discrete states are compared in bands: IDAS's corrector may move them by round-off
+        traction = ca.fabs(code) < 0.5
+        frozen = code > FROZEN - 0.5
+        sigma = _sign(code)
+        locked = ca.fabs(b) < 0.5
+        T = s["in_T"]
+        M = ca.vertcat(s["in_mu_s"], s["in_mu_k"])
+        N = s["in_N"]
+        n_eff = self.tire.normal_effective(N)
+        F_rr = self.tire.rolling_resistance(V, N)
+        resist = self._resistances(s)
+        # drive torque as the brake passes it on while the wheel turns in direction b
+        T_free = ca.if_else(T >= 0, T, _sign(b) * T)
+
+        if self.compliance and not self.inertia:
+            S_table = self.tire.slip(V, W)[0]  # S_0: without the deformation rate (spec section 5)
+        elif self.inertia:
+            S_table = self.tire.slip(V, s["Omega_t"])[0]
+        else:
+            S_table = self.tire.slip(V, W)[0]
+        F_s, F_k = self.tire.friction_limits(S_table, N, M)
+        mu_s, mu_k, corrected = self.tire.friction_coefficients(S_table, M)
+
+        F_req, F_c_fn, T_locked = self._required_force(s, T_free, resist)
+        F_closed = ca.if_else(traction, F_req, sigma * F_k)
+        if Z is None:
+            F_x = F_closed
+            F_c = F_c_fn(F_x)
+            T_ax = ca.if_else(locked, T_locked(F_x, F_c), T_free)
+        else:
+            F_x = Z[0] * self.force_scale
+            T_ax = Z[1] * self.torque_scale
+            F_c = F_c_fn(F_x)
+        eq = dict(s)
+        eq.update(
+            F_s=F_s, F_k=F_k, mu_s=mu_s, mu_k=mu_k, corrected=corrected, N_eff=n_eff, F_rr=F_rr,
+            resist=resist, F_req=F_req, F_x=F_x, F_c=F_c, T_ax=T_ax, T_free=T_free, S_table=S_table,
+            traction=traction, frozen=frozen, sigma=sigma, locked=locked,
+        )
+        self._kinematics(eq)
+        if Z is not None:
+            eq["alg"] = self._residuals(eq)
+        return eq
+
+    # the plant-specific parts -----------------------------------------------------------
+    def _required_force(self, s, T_free, resist):  # pragma: no cover - abstract
+        raise NotImplementedError
+
+    def _kinematics(self, eq):  # pragma: no cover - abstract
+        raise NotImplementedError
+
+    def _residuals(self, eq):  # pragma: no cover - abstract
+        raise NotImplementedError
+
+    # -- the functions --------------------------------------------------------------------
+    def build(self) -> PlantModel:
+        """Return the plant's named CasADi functions."""
+        nx = len(self.state_names)
+        t = ca.SX.sym("t")
+        X = ca.SX.sym("X", nx)
+        Z = ca.SX.sym("Z", 2)
+        U = ca.SX.sym("U", 2 * len(self.channels))
+        eq = self._equations(t, X, U, Z)
+        cl = self._equations(t, X, U, None)
+        frozen = eq["frozen"]
+        ode = ca.vertcat(*[ca.if_else(frozen, 0.0, eq["d_" + n]) for n in self.state_names])
+        alg = ca.if_else(frozen, Z - ca.DM([0.0, 0.0]), eq["alg"])
+        dae = ca.Function("plant_dae", [t, X, Z, U], [ode, alg], ["t", "X", "Z", "U"], ["ode", "alg"])
+
+        g = self._guards(cl)
+        guards = ca.Function("guards", [t, X, U], [g], ["t", "X", "U"], ["g"])
+        info_names = ["F_req", "F_s", "F_k", "N", "N_eff", "v_s", "T", "T_hold", "S", "margin", "V_x", "Omega"]
+        T_hold = cl["T_hold"]
+        info_vals = [cl["F_req"], cl["F_s"], cl["F_k"], cl["in_N"], cl["N_eff"], cl["v_s"], cl["in_T"], T_hold,
+                     cl["S"], self.tire.table_margin(cl["S_table"]), cl["V_x"], cl["Omega"]]
+        info = ca.Function("mode_info", [t, X, U], info_vals, ["t", "X", "U"], info_names)
+
+        out_names = ["S", "v_s", "F_x", "F_rr", "N", "mu_s", "mu_k", "T", "F_s", "F_k", "corrected", "V_x", "Omega",
+                     "Omega_t"]
+        out_vals = [eq["S"], eq["v_s"], eq["F_x"], eq["F_rr"], eq["in_N"], eq["mu_s"], eq["mu_k"], eq["T_ax"],
+                    eq["F_s"], eq["F_k"], eq["corrected"], eq["V_x"], eq["Omega"], eq["Omega_t"]]
+        outputs = ca.Function("plant_outputs", [t, X, Z, U], out_vals, ["t", "X", "Z", "U"], out_names)
+
+        z_guess = ca.Function("z_guess", [t, X, U], [ca.vertcat(cl["F_x"] / self.force_scale,
+                                                              cl["T_ax"] / self.torque_scale)],
+                              ["t", "X", "U"], ["Z"])
+        lock_reset = ca.Function("lock_reset", [X], [self._lock_reset(X)], ["X"], ["X_plus"])
+        brake_lock = ca.Function("brake_lock", [X], [self._brake_lock(X)], ["X"], ["X_plus"])
+        stored = ca.Function("stored_energy", [X], [self._stored_energy(X)], ["X"], ["E"])
+        abstol = np.array([self._abstol(n) for n in self.state_names])
+        steps = tuple(sorted({b for prof in self.distance_profiles.values() for b in prof.steps()}))
+        return PlantModel(
+            name=type(self).__name__, state_names=self.state_names, channels=self.channels, dae=dae,
+            guards=guards, info=info, outputs=outputs, lock_reset=lock_reset, brake_lock=brake_lock,
+            z_guess=z_guess, stored_energy=stored, abstol=abstol, force_scale=self.force_scale, torque_scale=self.torque_scale,
+            distance_steps=steps, has_brake=not self.rig, can_lock=not self.rig or self.compliance,
+        )
+
+    def _guards(self, cl: dict[str, ca.SX]) -> ca.SX:
+        p = self.tire.params
+        v_tol = p.v_traction_threshold
+        code, b = cl["tire_mode"], cl["brake"]
+        traction, sigma = cl["traction"], cl["sigma"]
+        outside = ca.fabs(ca.fabs(code) - 1) < 0.5
+        inside = ca.fabs(ca.fabs(code) - 2) < 0.5
+        slipping = ca.logic_or(outside, inside)
+        w = sigma * cl["v_s"]
+        Fsc = self.force_scale
+        one = ca.SX(1.0)
+        g = [
+            ca.if_else(traction, (cl["F_s"] - ca.fabs(cl["F_req"])) / Fsc, one),
+            ca.if_else(traction, (cl["in_N"] - p.F_vertical_threshold) / Fsc, one),
+            ca.if_else(outside, (w - v_tol) / v_tol, one),
+            ca.if_else(inside, (v_tol - w) / v_tol, one),
+            ca.if_else(inside, w / v_tol, one),
+            ca.if_else(inside, (ca.fabs(cl["F_req"]) - cl["F_s"]) / Fsc, one) if self._can_lock() else one,
+            one,
+            one,
+            one,
+            one,
+        ]
+        table = self.tire.table
+        if table is not None and p.friction_extrapolation_type is Extrapolation.ERROR:
+            width = table.range[1] - table.range[0]
+            g[Guard.TABLE] = ca.if_else(slipping, self.tire.table_margin(cl["S_table"]) / width, one)
+        if not self.rig:
+            w_scale = v_tol / p.tire_radius
+            g[Guard.BRAKE_TURN] = ca.if_else(cl["locked"], one, _sign(b) * cl["Omega"] / w_scale)
+            g[Guard.BRAKE_HOLD] = ca.if_else(cl["locked"], (-cl["in_T"] - ca.fabs(cl["T_hold"])) / self.torque_scale, one)
+            if self.stop_when_stopped:
+                g[Guard.STOP] = cl["V_x"] / v_tol
+        for x_k in sorted({bk for prof in self.distance_profiles.values() for bk in prof.steps()}):
+            g.append(x_k - cl["x"])
+        expr = ca.vertcat(*g)
+        return ca.if_else(cl["frozen"], ca.DM.ones(expr.shape), expr)
+
+    def _can_lock(self) -> bool:
+        return True
+
+    def _abstol(self, name: str) -> float:
+        p = self.tire.params
+        return {
+            "x": 1e-8,
+            "V_x": 1e-9,
+            "Omega": 1e-9 / p.tire_radius,
+            "u": 1e-12,
+            "Omega_t": 1e-9 / p.tire_radius,
+        }.get(name, 1e-6)
+
+    def _lock_reset(self, X: ca.SX) -> ca.SX:  # pragma: no cover - abstract
+        raise NotImplementedError
+
+    def _brake_lock(self, X: ca.SX) -> ca.SX:
+        return X
+
+    def _state(self, X: ca.SX, name: str) -> ca.SX:
+        return X[self.state_names.index(name)] if name in self.state_names else ca.SX(0.0)
+
+    def _stored_energy(self, X: ca.SX) -> ca.SX:
+        """Energy held by the tire's own spring and tread ring [J]."""
+        p = self.tire.params
+        E = 0.5 * p.k_longitudinal * self._state(X, "u") ** 2
+        if self.inertia:
+            E += 0.5 * p.I_tire * self._state(X, "Omega_t") ** 2
+        return E
+
+
+class QuarterCar(_PlantBuilder):
+    """The quarter car: hub mass, axle inertia, torque demand with a friction brake.
+
+    Parameters
+    ----------
+    tire : Tire
+        The tire's functions.
+    vehicle : VehicleParameters
+        Mass, wheel inertia, drag and grade.
+    distance_profiles : dict of str to Profile, optional
+        Input channels (``"mu_s"``, ``"mu_k"``, ``"N"``) given over distance travelled.
+    stop_when_stopped : bool
+        End the run at the first t > 0 with V_x <= 0.
+
+    Notes
+    -----
+    m*dV_x/dt = F_x - F_rr - drag - m*g*sin(angle) and
+    J*dOmega/dt = T_axle - r*F_c (F_c = F_x without compliance). A positive demand
+    drives the axle; a negative one is a friction brake that opposes the
+    rotation and holds the wheel once it stops turning, as long as the holding
+    torque does not exceed the demand's magnitude.
+    """
+
+    def __init__(
+        self,
+        tire: Tire,
+        vehicle: VehicleParameters,
+        *,
+        distance_profiles: dict[str, Profile] | None = None,
+        stop_when_stopped: bool = False,
+    ) -> None:
+        self.vehicle = vehicle
+        self.force_scale = max(vehicle.mass * GRAVITY, 100.0)
+        self.torque_scale = self.force_scale * tire.params.tire_radius
+        super().__init__(tire, distance_profiles=distance_profiles, stop_when_stopped=stop_when_stopped)
+
+    def _resistances(self, s: dict[str, ca.SX]) -> ca.SX:
+        veh = self.vehicle
+        V = s["V_x"]
+        drag = 0.5 * veh.air_density * veh.drag_area * V * ca.fabs(V)
+        grade = veh.mass * GRAVITY * math.sin(veh.angle)
+        return self.tire.rolling_resistance(V, s["in_N"]) + drag + grade
+
+    def _required_force(self, s, T_free, resist):
+        """F_req in closed form, F_c as a function of F_x, and the holding torque."""
+        p = self.tire.params
+        r, k, c = p.tire_radius, p.k_longitudinal, p.C_longitudinal
+        m, J = self.vehicle.mass, self.vehicle.wheel_inertia
+        V, W, b = s["V_x"], s["Omega"], s["brake"]
+        if not self.compliance:
+            free = (r * T_free / J + resist / m) / (1.0 / m + r**2 / J)
+            F_req = ca.if_else(ca.fabs(b) < 0.5, resist, free)
+            return F_req, (lambda F: F), (lambda F, F_c: r * F)
+        if not self.inertia:
+            F_req = k * s["u"] + c * (r * W - V)
+            return F_req, (lambda F: F), (lambda F, F_c: r * F)
+        I = p.I_tire
+        F_c = k * s["u"] + c * r * (W - s["Omega_t"])
+        F_req = (r**2 * F_c / I + resist / m) / (r**2 / I + 1.0 / m)
+        return F_req, (lambda F: F_c), (lambda F, F_c_: r * F_c_)
+
+    def _kinematics(self, eq: dict[str, ca.SX]) -> None:
+        p = self.tire.params
+        r, k, c = p.tire_radius, p.k_longitudinal, p.C_longitudinal
+        m, J = self.vehicle.mass, self.vehicle.wheel_inertia
+        V, W, b = eq["V_x"], eq["Omega"], eq["brake"]
+        F_x, F_c, T_ax = eq["F_x"], eq["F_c"], eq["T_ax"]
+        eq["d_x"] = V
+        eq["d_V_x"] = (F_x - eq["resist"]) / m
+        eq["d_Omega"] = ca.if_else(eq["locked"], 0.0, (T_ax - r * F_c) / J)
+        if not self.compliance:
+            du = ca.SX(0.0)
+            W_t = W
+        elif not self.inertia:
+            du = (F_x - k * eq["u"]) / c
+            eq["d_u"] = du
+            W_t = W - du / r
+        else:
+            W_t = eq["Omega_t"]
+            du = r * (W - W_t)
+            eq["d_u"] = du
+            eq["d_Omega_t"] = r * (F_c - F_x) / p.I_tire
+        eq["Omega_t"] = W_t
+        eq["du"] = du
+        S, v_s = self.tire.slip(V, W_t)
+        eq["S"], eq["v_s"] = S, v_s
+        drag = 0.5 * self.vehicle.air_density * self.vehicle.drag_area * V * ca.fabs(V)
+        eq["d_W_axle"] = T_ax * W
+        eq["d_E_friction"] = F_x * v_s
+        eq["d_E_rolling"] = eq["F_rr"] * V
+        eq["d_E_drag"] = drag * V
+        eq["d_E_damper"] = c * du**2 if self.compliance else ca.SX(0.0)
+        eq["d_tire_mode"] = ca.SX(0.0)
+        eq["d_brake"] = ca.SX(0.0)
+        eq["T_hold"] = r * F_c  # the torque a locked brake supplies: J*dOmega/dt = 0
+
+    def _residuals(self, eq: dict[str, ca.SX]) -> ca.SX:
+        p = self.tire.params
+        r = p.tire_radius
+        b = eq["brake"]
+        F_x, T_ax = eq["F_x"], eq["T_ax"]
+        if not self.compliance:
+            constraint = r * eq["d_Omega"] - eq["d_V_x"]
+        elif not self.inertia:
+            constraint = F_x - eq["F_req"]
+        else:
+            constraint = r * eq["d_Omega_t"] - eq["d_V_x"]
+        res_F = ca.if_else(eq["traction"], constraint, F_x - eq["sigma"] * eq["F_k"]) / self.force_scale
+        res_T = ca.if_else(eq["locked"], T_ax - eq["T_hold"], T_ax - eq["T_free"]) / self.torque_scale
+        return ca.vertcat(res_F, res_T)
+
+    def _stored_energy(self, X: ca.SX) -> ca.SX:
+        veh = self.vehicle
+        E = super()._stored_energy(X)
+        E += 0.5 * veh.mass * self._state(X, "V_x") ** 2 + 0.5 * veh.wheel_inertia * self._state(X, "Omega") ** 2
+        return E + veh.mass * GRAVITY * math.sin(veh.angle) * self._state(X, "x")
+
+    def _lock_reset(self, X: ca.SX) -> ca.SX:
+        p = self.tire.params
+        r = p.tire_radius
+        m, J = self.vehicle.mass, self.vehicle.wheel_inertia
+        iv, iw, ib = self.state_names.index("V_x"), self.state_names.index("Omega"), self.state_names.index("brake")
+        Xp = ca.SX(X)
+        if not self.compliance:
+            V_plus = ca.if_else(ca.fabs(X[ib]) < 0.5, 0.0, (m * X[iv] + (J / r) * X[iw]) / (m + J / r**2))
+            Xp[iv] = V_plus
+            Xp[iw] = V_plus / r
+        elif self.inertia:
+            it = self.state_names.index("Omega_t")
+            I = p.I_tire
+            V_plus = (m * X[iv] + (I / r) * X[it]) / (m + I / r**2)
+            Xp[iv] = V_plus
+            Xp[it] = V_plus / r
+        return Xp
+
+    def _brake_lock(self, X: ca.SX) -> ca.SX:
+        iv, iw, im = self.state_names.index("V_x"), self.state_names.index("Omega"), self.state_names.index("tire_mode")
+        Xp = ca.SX(X)
+        Xp[iw] = 0.0
+        if not self.compliance:
+            Xp[iv] = ca.if_else(ca.fabs(X[im]) < 0.5, 0.0, X[iv])
+        return Xp
+
+
+class TestRig(_PlantBuilder):
+    """A tire test machine: V_x(t) and Omega(t) prescribed, giving F_x, F_rr, S and the mode.
+
+    The channels ``V_x`` and ``Omega`` are inputs; the tire's compliance and
+    tread inertia, when enabled, are simulated between the prescribed axle and
+    the road. A rigid tire on the rig has its slip velocity prescribed, so it
+    can only slip: its force is the kinetic law, by the sign of v_s.
+    """
+
+    rig = True
+    __test__ = False  # not a pytest class
+
+    def __init__(self, tire: Tire, *, distance_profiles: dict[str, Profile] | None = None) -> None:
+        self.force_scale = max(1000.0, 10 * tire.params.F_vertical_threshold)
+        self.torque_scale = self.force_scale * tire.params.tire_radius
+        super().__init__(tire, distance_profiles=distance_profiles)
+
+    def _required_force(self, s, T_free, resist):
+        p = self.tire.params
+        r, k, c = p.tire_radius, p.k_longitudinal, p.C_longitudinal
+        V, W = s["V_x"], s["Omega"]
+        if not self.compliance:
+            return ca.SX(0.0), (lambda F: F), (lambda F, F_c: r * F)
+        if not self.inertia:
+            return k * s["u"] + c * (r * W - V), (lambda F: F), (lambda F, F_c: r * F)
+        F_c = k * s["u"] + c * r * (W - s["Omega_t"])
+        # traction holds r*Omega_t = V_x, so I*dV_x/dt / r^2 = F_c - F_x
+        F_req = F_c - p.I_tire * s["slope_V_x"] / r**2
+        return F_req, (lambda F: F_c), (lambda F, F_c_: r * F_c_)
+
+    def _can_lock(self) -> bool:
+        return self.compliance
+
+    def _kinematics(self, eq: dict[str, ca.SX]) -> None:
+        p = self.tire.params
+        r, k, c = p.tire_radius, p.k_longitudinal, p.C_longitudinal
+        V, W = eq["V_x"], eq["Omega"]
+        F_x, F_c = eq["F_x"], eq["F_c"]
+        eq["d_x"] = V
+        if not self.compliance:
+            du, W_t = ca.SX(0.0), W
+        elif not self.inertia:
+            du = (F_x - k * eq["u"]) / c
+            eq["d_u"] = du
+            W_t = W - du / r
+        else:
+            W_t = eq["Omega_t"]
+            du = r * (W - W_t)
+            eq["d_u"] = du
+            eq["d_Omega_t"] = r * (F_c - F_x) / p.I_tire
+        eq["Omega_t"] = W_t
+        S, v_s = self.tire.slip(V, W_t)
+        eq["S"], eq["v_s"] = S, v_s
+        eq["d_W_axle"] = r * F_c * W
+        eq["d_E_friction"] = F_x * v_s
+        eq["d_E_rolling"] = eq["F_rr"] * V
+        eq["d_E_drag"] = ca.SX(0.0)
+        eq["d_E_damper"] = c * du**2 if self.compliance else ca.SX(0.0)
+        eq["d_tire_mode"] = ca.SX(0.0)
+        eq["d_brake"] = ca.SX(0.0)
+        eq["T_hold"] = r * F_c  # the rig holds the axle: brake state 0 throughout
+
+    def _residuals(self, eq: dict[str, ca.SX]) -> ca.SX:
+        F_x = eq["F_x"]
+        res_F = ca.if_else(eq["traction"], F_x - eq["F_req"], F_x - eq["sigma"] * eq["F_k"])
+        return ca.vertcat(res_F / self.force_scale, (eq["T_ax"] - eq["T_hold"]) / self.torque_scale)
+
+    def _lock_reset(self, X: ca.SX) -> ca.SX:
+        return X

@@ -1,0 +1,309 @@
+"""Physical values at the boundary: numbers and strings with units, to SI floats.
+
+The toolkit reads values as a user writes them (``"13 in"``, ``"32 psi"``,
+``"3000 rpm"``, ``"2 %"``) and works in SI inside. This module holds the one
+pint registry of the toolkit, :data:`ureg`, and converts with it; everything
+it returns is a plain :class:`float` (or a tuple of them), so pint never
+reaches the numerics.
+
+A bare number is taken as already in the SI unit of its kind. A string is a
+number followed by a unit that pint understands; a string holding only a
+number is SI as well.
+
+Pint treats the radian as dimensionless, which would let an angle pass for a
+pure number and a frequency pass for an angular velocity (``"1 Hz"`` would
+become 1 rad/s, not 2*pi rad/s). The kinds here therefore also count the power
+of the angle in a unit: an angular velocity needs an angle per time
+(``rad/s``, ``deg/s``, ``rpm``, ``rps`` ...), and every other kind needs no
+angle at all.
+
+Examples
+--------
+>>> to_si("13 in", Kind.LENGTH, "tire_radius")
+0.3302
+>>> round(to_si("3000 rpm", Kind.ANGULAR_VELOCITY, "w_start"), 6)
+314.159265
+>>> to_si("2 %", Kind.DIMENSIONLESS, "grade")
+0.02
+>>> vector_to_si("[0, 60] rpm", Kind.ANGULAR_VELOCITY, "slip_vector")
+(0.0, 6.283185307179586)
+"""
+
+from __future__ import annotations
+
+import enum
+import functools
+import math
+import numbers
+import re
+from collections.abc import Mapping, Sequence
+from typing import Any
+
+import numpy as np
+import pint
+
+from .errors import ParameterError
+
+__all__ = ["ureg", "Kind", "to_si", "vector_to_si"]
+
+ureg: pint.UnitRegistry = pint.UnitRegistry()
+"""The toolkit's one unit registry."""
+
+# The reference page lists inertia in lbm*in^2 and lbm*ft^2; pint spells the
+# avoirdupois pound "lb".
+ureg.define("@alias pound = lbm")
+
+_ANGLE = "radian"
+
+
+def _shape(unit: pint.Unit) -> tuple[Any, float] | None:
+    """Dimensionality and power of the angle of ``unit``; None if pint cannot tell.
+
+    The power of the angle is 1 for rad/s and rpm, 0 for Hz and 2 for sr.
+    """
+    try:
+        _, root = ureg.get_root_units(unit)
+    except Exception:  # an overflowing power such as km**9999999
+        return None
+    powers = dict(ureg.Quantity(1.0, root).unit_items())
+    return unit.dimensionality, float(powers.get(_ANGLE, 0))
+
+
+class Kind(enum.Enum):
+    """A physical kind of value, with its SI unit.
+
+    Each member's value is ``(si_unit, noun, example)``: the unit every value
+    of this kind is converted to, the words for it in an error message, and a
+    unit to suggest.
+    """
+
+    LENGTH = ("m", "a length", "m")
+    VELOCITY = ("m/s", "a velocity", "m/s")
+    ANGULAR_VELOCITY = ("rad/s", "an angular velocity", "rad/s")
+    FORCE = ("N", "a force", "N")
+    PRESSURE = ("Pa", "a pressure", "Pa")
+    STIFFNESS = ("N/m", "a stiffness", "N/m")
+    DAMPING = ("N*s/m", "a damping", "N*s/m")
+    INERTIA = ("kg*m^2", "a moment of inertia", "kg*m^2")
+    MASS = ("kg", "a mass", "kg")
+    TORQUE = ("N*m", "a torque", "N*m")
+    TIME = ("s", "a time", "s")
+    AREA = ("m^2", "an area", "m^2")
+    DENSITY = ("kg/m^3", "a density", "kg/m^3")
+    INVERSE_VELOCITY = ("s/m", "an inverse velocity", "s/m")
+    INVERSE_VELOCITY_SQUARED = ("(s/m)^2", "an inverse velocity squared", "(s/m)^2")
+    ACCELERATION = ("m/s^2", "an acceleration", "m/s^2")
+    DIMENSIONLESS = ("dimensionless", "a dimensionless number", "%")
+
+    def __init__(self, si_unit: str, noun: str, example: str) -> None:
+        self.si_unit = si_unit
+        self.noun = noun
+        self.example = example
+
+    @property
+    def unit(self) -> pint.Unit:
+        """The SI unit as a pint unit."""
+        return ureg.parse_units(self.si_unit)
+
+    @property
+    def dimensionality(self) -> pint.util.UnitsContainer:
+        """Pint's dimensionality of the kind (``[length]`` for LENGTH)."""
+        return self.unit.dimensionality
+
+    @property
+    def shape(self) -> tuple[Any, float] | None:
+        """Dimensionality and power of the angle (1 for ANGULAR_VELOCITY, else 0)."""
+        return _shape(self.unit)
+
+
+# Shapes that match no kind but deserve a name in an error message.
+_OTHER_NOUNS = {
+    _shape(ureg.parse_units("rad")): "an angle",
+    _shape(ureg.parse_units("Hz")): "a frequency, with no angle",
+}
+
+_NUMBER = r"[+-]?(?:(?:\d+(?:\.\d*)?|\.\d+)(?:[eE][+-]?\d+)?|inf(?:inity)?|nan)"
+_QUANTITY_RE = re.compile(rf"\s*(?P<number>{_NUMBER})\s*(?P<unit>.*?)\s*", re.IGNORECASE)
+_LIST_RE = re.compile(r"\s*\[(?P<body>.*)\]\s*(?P<unit>.*?)\s*", re.DOTALL)
+
+_NOT_A_QUANTITY = "is not a number or a quantity with a unit"
+
+
+class _Rejected(Exception):
+    """A value could not be converted; ``rule`` says why, in words."""
+
+    def __init__(self, rule: str) -> None:
+        super().__init__(rule)
+        self.rule = rule
+
+
+def _describe(unit: pint.Unit) -> str:
+    """Words for the kind of ``unit`` (``"a pressure"``), for an error message."""
+    shape = _shape(unit)
+    for kind in Kind:
+        if kind.shape == shape:
+            return kind.noun
+    return _OTHER_NOUNS.get(shape, f"dimension {unit.dimensionality}") if shape else "an unusable unit"
+
+
+@functools.lru_cache(maxsize=512)
+def _factor(unit_text: str, kind: Kind) -> float:
+    """The factor that takes a magnitude in ``unit_text`` to the SI unit of ``kind``."""
+    try:
+        unit = ureg.parse_units(unit_text)
+    except Exception:  # pint raises many types here, tokenize and assert among them
+        raise _Rejected(f'has an unknown unit "{unit_text}"') from None
+    factor = math.nan
+    if _shape(unit) == kind.shape:
+        try:
+            factor = float(ureg.Quantity(1.0, unit).to(kind.unit).magnitude)
+        except Exception:  # offset units, overflowing powers
+            pass
+    if not math.isfinite(factor):
+        raise _Rejected(
+            f'has unit "{unit_text}" ({_describe(unit)}), expected {kind.noun} such as "{kind.example}"'
+        )
+    return factor
+
+
+def _finite(number: float) -> float:
+    if not math.isfinite(number):
+        raise _Rejected("is not finite")
+    return number
+
+
+def _number(value: Any) -> float:
+    """A bare number (not a bool, not a string) as a finite float."""
+    if isinstance(value, bool) or not isinstance(value, numbers.Real):
+        raise _Rejected(_NOT_A_QUANTITY)
+    return _finite(float(value))
+
+
+def _number_text(text: str) -> float:
+    """A string holding exactly one number, as a finite float."""
+    match = _QUANTITY_RE.fullmatch(text)
+    if match is None or match["unit"]:
+        raise _Rejected("is not a number")
+    return _finite(float(match["number"]))
+
+
+def _scalar(value: Any, kind: Kind) -> float:
+    """Convert one value, a number or a string with a unit, to SI."""
+    if not isinstance(value, str):
+        return _number(value)
+    match = _QUANTITY_RE.fullmatch(value)
+    if match is None:
+        raise _Rejected(_NOT_A_QUANTITY)
+    magnitude = _finite(float(match["number"]))
+    if not match["unit"]:
+        return magnitude
+    return _finite(magnitude * _factor(match["unit"], kind))
+
+
+def to_si(value: Any, kind: Kind, name: str) -> float:
+    """Convert a value as a user writes it to a float in the SI unit of ``kind``.
+
+    Parameters
+    ----------
+    value : int, float or str
+        A number, taken as already in SI, or a string with a number and a
+        unit (``"13 in"``, ``"32 psi"``, ``"2 kN/m"``, ``"3000 rpm"``,
+        ``"2 %"``); a string with a number alone is SI as well.
+    kind : Kind
+        The physical kind the value must have.
+    name : str
+        The parameter or key, for the error message.
+
+    Returns
+    -------
+    float
+        The value in ``kind.si_unit``.
+
+    Raises
+    ------
+    ParameterError
+        If the value is a bool, not a number or string, not finite, has an
+        unknown unit or a unit of another kind.
+
+    Examples
+    --------
+    >>> to_si("90 km/h", Kind.VELOCITY, "speed")
+    25.0
+    >>> to_si(0.3, Kind.LENGTH, "tire_radius")
+    0.3
+    """
+    try:
+        return _scalar(value, kind)
+    except _Rejected as err:
+        raise ParameterError(name, value, err.rule) from None
+
+
+def _elements(value: Any, kind: Kind) -> tuple[float, ...]:
+    """Convert a vector value to SI; a rejected element names its index."""
+    if isinstance(value, Mapping):
+        extra = sorted(set(map(str, value)) - {"value", "unit"})
+        if extra or "value" not in value:
+            raise _Rejected('must be a table with the keys "value" (a list) and optionally "unit"')
+        unit = value.get("unit", "")
+        if not isinstance(unit, str):
+            raise _Rejected('has a "unit" that is not a string')
+        items, convert = value["value"], _number
+    elif isinstance(value, str):
+        match = _LIST_RE.fullmatch(value)
+        if match is None:
+            raise _Rejected('is not a list of numbers such as "[0, 0.5, 1] rad/s"')
+        body, unit = match["body"].strip(), match["unit"]
+        items = [item.strip() for item in body.split(",")] if body else []
+        convert = _number_text if unit else functools.partial(_scalar, kind=kind)
+    else:
+        items, unit, convert = value, "", functools.partial(_scalar, kind=kind)
+    if isinstance(items, np.ndarray) and items.ndim == 1:
+        items = items.tolist()
+    if isinstance(items, (str, bytes)) or not isinstance(items, Sequence):
+        raise _Rejected("is not a list")
+    factor = _factor(unit, kind) if unit else 1.0
+    converted = []
+    for index, item in enumerate(items):
+        try:
+            converted.append(_finite(convert(item) * factor))
+        except _Rejected as err:
+            raise _Rejected(f"element {index} ({item!r}) {err.rule}") from None
+    return tuple(converted)
+
+
+def vector_to_si(value: Any, kind: Kind, name: str) -> tuple[float, ...]:
+    """Convert a list of values to a tuple of floats in the SI unit of ``kind``.
+
+    Parameters
+    ----------
+    value : list, str or dict
+        A list whose elements are numbers (SI) or strings with units; a string
+        holding a list and one unit (``"[0, 0.02, 0.06] rad/s"``); or a table
+        ``{"value": [...], "unit": "rpm"}`` whose elements are numbers.
+    kind : Kind
+        The physical kind of every element.
+    name : str
+        The parameter or key, for the error message.
+
+    Returns
+    -------
+    tuple of float
+        The elements in ``kind.si_unit``, in order.
+
+    Raises
+    ------
+    ParameterError
+        If the value is not a list in one of these forms, or an element is
+        rejected as by :func:`to_si`; the rule names the element's index.
+
+    Examples
+    --------
+    >>> vector_to_si(["1 rps", 0.5], Kind.ANGULAR_VELOCITY, "slip_vector")
+    (6.283185307179586, 0.5)
+    >>> vector_to_si({"value": [1, 2], "unit": "%"}, Kind.DIMENSIONLESS, "slip_vector")
+    (0.01, 0.02)
+    """
+    try:
+        return _elements(value, kind)
+    except _Rejected as err:
+        raise ParameterError(name, value, err.rule) from None
