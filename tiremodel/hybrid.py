@@ -165,6 +165,8 @@ class ModeMachine:
                 k, forced = forced, None
             else:
                 g = self.guards(t, X, U)[:n_tire_guards]
+                if self.run.t_segment + t > self.run.t0:
+                    g[Guard.STOP] -= 2 * self.options.guard_tol  # V_x = 0 exactly ends the run too
                 violated = np.flatnonzero(g < -self.options.guard_tol)
                 if violated.size == 0:
                     return X
@@ -198,11 +200,15 @@ class ModeMachine:
             X[self.i_mode] = sigma
             return X
         if k == Guard.REVERSE:
-            new = -sigma
-            inside = new * info["v_s"] <= p.v_traction_threshold
-            X[self.i_mode] = 2 * new if inside else new
+            locked = self._try_lock(t, t_abs, X, U)
+            if locked[self.i_mode] == 0:
+                return locked
+            new = self._slip_direction(t, X, U, prefer=-sigma)
+            if new is None or new == sigma:
+                return X
+            self._set_slip(t, X, U, new)
             self._record(t_abs, "mode", sigma, new, "slip reversal")
-            return self._try_lock(t, t_abs, X, U)
+            return X
         if k == Guard.LOCK:
             return self._try_lock(t, t_abs, X, U)
         if k == Guard.BRAKE_TURN:
@@ -214,6 +220,26 @@ class ModeMachine:
             self._record(t_abs, "brake", code, code, "brake releases")
             return X
         return X
+
+    def _slip_direction(self, t: float, X: np.ndarray, U: np.ndarray, prefer: float) -> float | None:
+        """The slip side whose slip velocity agrees with it, ``prefer`` first; None if neither does.
+
+        Without tread inertia and with compliance the tread's slip velocity
+        depends on the side's kinetic force, (F_req - sigma*F_k)/c, so a side can
+        contradict itself; then the tire can only stick.
+        """
+        trial = X.copy()
+        for sigma in (prefer, -prefer):
+            trial[self.i_mode] = 2 * sigma
+            if sigma * self.info(t, trial, U)["v_s"] >= 0:
+                return sigma
+        return None
+
+    def _set_slip(self, t: float, X: np.ndarray, U: np.ndarray, sigma: float) -> None:
+        """Put X in the slipping mode on side ``sigma``, inside or outside the band."""
+        X[self.i_mode] = 2 * sigma
+        if sigma * self.info(t, X, U)["v_s"] > self.params.v_traction_threshold:
+            X[self.i_mode] = sigma
 
     def _try_lock(self, t: float, t_abs: float, X: np.ndarray, U: np.ndarray) -> np.ndarray:
         """Lock the tire if it is inside the band and the static limit can hold it."""
@@ -266,7 +292,7 @@ class ModeMachine:
         if self.model.has_brake and self.i_w is not None:
             X[self.i_brake] = -1.0 if X[self.i_w] < 0 else 1.0
         X[self.i_mode] = 2.0
-        v_s = self.info(0.0, X, U)["v_s"]
+        v_s = self.info(0.0, X, U)["v_kin"]
         v_tol = p.v_traction_threshold
         if p.initial_traction_state is InitialTractionState.TRACTION and self.model.can_lock:
             if abs(v_s) > v_tol:
@@ -278,9 +304,13 @@ class ModeMachine:
             X[self.i_mode] = 0.0
             X = np.asarray(self.model.lock_reset(X)).ravel()
         else:
-            sigma = _sign(v_s)
-            X[self.i_mode] = 2 * sigma if abs(v_s) <= v_tol else sigma
-            X = self._try_lock(0.0, self.run.t0, X, U) if abs(v_s) <= v_tol else X
+            sigma = self._slip_direction(0.0, X, U, prefer=_sign(v_s))
+            if sigma is None:  # no slip side is consistent: the tire sticks
+                X[self.i_mode] = 0.0
+            else:
+                self._set_slip(0.0, X, U, sigma)
+                if abs(X[self.i_mode]) == 2:
+                    X = self._try_lock(0.0, self.run.t0, X, U)
         if self.model.has_brake and self.i_w is not None and X[self.i_w] == 0.0 and self.info(0.0, X, U)["T"] < 0:
             X = self._brake_stops_turning(0.0, self.run.t0, X, U, self.info(0.0, X, U))
         return self.settle(0.0, X, U)
@@ -484,7 +514,7 @@ class HybridSimulator:
             held = 0.0
         X = self._x0(initial, inputs)
         U = self._inputs(inputs, 0.0, held)
-        calls = 0
+        self._calls = calls = 0
         row = 0
         stopped_at: int | None = None
         try:
@@ -545,18 +575,8 @@ class HybridSimulator:
             while (i + n < len(stops) and n < self.options.chunk
                    and abs((stops[i + n] - stops[i + n - 1]) - h) <= 1e-9 * max(h, 1e-12)):
                 n += 1
-            F = self.integrator(n)
-            try:
-                out = F(x0=X, z0=Z, p=[pos, h], u=np.tile(U, (n, 1)).T)
-            except RuntimeError as exc:
-                t_fail = machine.run.t_segment + pos
-                msg = str(exc).strip().splitlines()[-1] if str(exc).strip() else "IDAS failed"
-                if machine.run.error is not None:
-                    raise machine.run.error from None
-                raise SolverError(f"t = {t_fail:.6g} s: IDAS failed: {msg}", t_fail, msg) from None
-            calls += 1
-            xf = np.asarray(out["xf"]).reshape(self.nx, n)
-            zf = np.asarray(out["zf"]).reshape(2, n)
+            xf, zf = self._advance(X, Z, U, pos, h, n)
+            calls = self._calls
             for j in range(n):
                 off = stops[i + j]
                 t_abs = machine.run.t_segment + off
@@ -573,6 +593,43 @@ class HybridSimulator:
             X = machine.settle(pos, X, U)
             Z = np.asarray(self.model.z_guess(pos, X, U)).ravel()
         return X, calls, row, False
+
+    def _advance(self, X: np.ndarray, Z: np.ndarray, U: np.ndarray, pos: float, h: float, n: int,
+                 depth: int = 0) -> tuple[np.ndarray, np.ndarray]:
+        """States after each of ``n`` steps of length ``h`` from segment time ``pos``.
+
+        CasADi's event location can fail when a second event follows a
+        transition within one solver step ("tout too far back"). Then the
+        interval is retried in shorter calls, the events of the failed attempt
+        forgotten; between calls the guards are settled here, as at any restart.
+        """
+        run = self.machine.run
+        saved = (len(run.events), run.stop, run.error)
+        try:
+            out = self.integrator(n)(x0=X, z0=Z, p=[pos, h], u=np.tile(U, (n, 1)).T)
+            self._calls += 1
+            return np.asarray(out["xf"]).reshape(self.nx, n), np.asarray(out["zf"]).reshape(2, n)
+        except RuntimeError as exc:
+            del run.events[saved[0]:]
+            run.stop, run.error = saved[1], saved[2]
+            if depth >= 6:
+                t_fail = run.t_segment + pos
+                text = str(exc).strip().splitlines()
+                msg = text[-1] if text else "IDAS failed"
+                raise SolverError(f"t = {t_fail:.6g} s: IDAS failed: {msg}", t_fail, msg) from None
+        # retry: one step at a time, or a single step in 4 parts
+        parts, length = (n, h) if n > 1 else (4, h / 4)
+        xf = np.zeros((self.nx, parts))
+        zf = np.zeros((2, parts))
+        for j in range(parts):
+            if j:
+                X = self.machine.settle(pos, X, U)
+                Z = np.asarray(self.model.z_guess(pos, X, U)).ravel()
+            xs, zs = self._advance(X, Z, U, pos, length, 1, depth + 1)
+            X, Z = xs[:, -1], zs[:, -1]
+            xf[:, j], zf[:, j] = X, Z
+            pos += length
+        return (xf, zf) if n > 1 else (xf[:, -1:], zf[:, -1:])
 
     def measure(self, X: np.ndarray, U: np.ndarray) -> dict[str, float]:
         """What a sampled controller reads: the state by name and the current inputs."""

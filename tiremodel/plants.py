@@ -231,6 +231,8 @@ class _PlantBuilder:
         if self.rig:
             s["V_x"] = s["in_V_x"]
             s["Omega"] = s["in_Omega"]
+        # kinematic slip velocity of the tread ring's own state (the axle's without tread inertia)
+        s["v_kin"] = self.tire.params.tire_radius * s.get("Omega_t", s["Omega"]) - s["V_x"]
         return s
 
     def _resistances(self, s: dict[str, ca.SX]) -> ca.SX:
@@ -316,10 +318,11 @@ class _PlantBuilder:
 
         g = self._guards(cl)
         guards = ca.Function("guards", [t, X, U], [g], ["t", "X", "U"], ["g"])
-        info_names = ["F_req", "F_s", "F_k", "N", "N_eff", "v_s", "T", "T_hold", "S", "margin", "V_x", "Omega"]
+        info_names = ["F_req", "F_s", "F_k", "N", "N_eff", "v_s", "T", "T_hold", "S", "margin", "V_x", "Omega",
+                      "v_kin"]
         T_hold = cl["T_hold"]
         info_vals = [cl["F_req"], cl["F_s"], cl["F_k"], cl["in_N"], cl["N_eff"], cl["v_s"], cl["in_T"], T_hold,
-                     cl["S"], self.tire.table_margin(cl["S_table"]), cl["V_x"], cl["Omega"]]
+                     cl["S"], self.tire.table_margin(cl["S_table"]), cl["V_x"], cl["Omega"], cl["v_kin"]]
         info = ca.Function("mode_info", [t, X, U], info_vals, ["t", "X", "U"], info_names)
 
         out_names = ["S", "v_s", "F_x", "F_rr", "N", "mu_s", "mu_k", "T", "F_s", "F_k", "corrected", "V_x", "Omega",

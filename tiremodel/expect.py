@@ -1,0 +1,138 @@
+"""The ``[expect]`` section: what an automated scenario test checks, and the figures it measures."""
+
+from __future__ import annotations
+
+import operator
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from .errors import ParameterError, ScenarioError
+from .results import SimulationResult
+from .units import Kind, to_si
+
+__all__ = ["Check", "CHECKS", "measure", "check_expectations"]
+
+_MODES = {"traction": {0}, "slipping": {1, -1}, "slip": {1, -1}, "slip+": {1}, "slip-": {-1}}
+
+
+def _mean_acceleration(r: SimulationResult) -> float:
+    dt = r.t[-1] - r.t[0]
+    return float((r.V_x[-1] - r.V_x[0]) / dt) if dt > 0 else 0.0
+
+
+def _stopping_distance(r: SimulationResult) -> float:
+    return float(r.x[-1] - r.x[0]) if _stopped(r) else float("inf")
+
+
+def _stopping_time(r: SimulationResult) -> float:
+    return float(r.t[-1] - r.t[0]) if _stopped(r) else float("inf")
+
+
+def _stopped(r: SimulationResult) -> bool:
+    return any(e.kind == "stop" and e.reason == "stopped" for e in r.events) or bool(r.V_x[-1] <= 1e-9)
+
+
+FIGURES: dict[str, Callable[[SimulationResult], float]] = {
+    "max_abs_slip": lambda r: float(np.max(np.abs(r.S))),
+    "mean_acceleration": _mean_acceleration,
+    "stopping_distance": _stopping_distance,
+    "stopping_time": _stopping_time,
+    "traction_fraction": lambda r: float(np.mean(r.mode == 0)),
+    "final_speed": lambda r: float(r.V_x[-1]),
+    "max_abs_force": lambda r: float(np.max(np.abs(r.F_x))),
+    "distance": lambda r: float(r.x[-1] - r.x[0]),
+}
+"""Figures measured on every run (SI units), printed by ``tiremodel run``."""
+
+
+@dataclass(frozen=True)
+class Check:
+    """One key of ``[expect]``: a figure, a comparison and the unit kind of its bound."""
+
+    figure: str
+    compare: Callable[[float, float], bool]
+    symbol: str
+    kind: Kind
+
+
+CHECKS: dict[str, Check] = {
+    "max_abs_slip": Check("max_abs_slip", operator.le, "<=", Kind.DIMENSIONLESS),
+    "min_mean_acceleration": Check("mean_acceleration", operator.ge, ">=", Kind.ACCELERATION),
+    "max_mean_acceleration": Check("mean_acceleration", operator.le, "<=", Kind.ACCELERATION),
+    "max_stopping_distance": Check("stopping_distance", operator.le, "<=", Kind.LENGTH),
+    "min_stopping_distance": Check("stopping_distance", operator.ge, ">=", Kind.LENGTH),
+    "max_stopping_time": Check("stopping_time", operator.le, "<=", Kind.TIME),
+    "min_traction_fraction": Check("traction_fraction", operator.ge, ">=", Kind.DIMENSIONLESS),
+    "max_final_speed": Check("final_speed", operator.le, "<=", Kind.VELOCITY),
+    "min_final_speed": Check("final_speed", operator.ge, ">=", Kind.VELOCITY),
+    "min_distance": Check("distance", operator.ge, ">=", Kind.LENGTH),
+}
+"""The keys ``[expect]`` accepts besides ``final_mode``."""
+
+
+def measure(result: SimulationResult) -> dict[str, float]:
+    """Every figure of :data:`FIGURES` for one run."""
+    return {name: fn(result) for name, fn in FIGURES.items()}
+
+
+def parse_expectations(expect: Mapping[str, Any], file: str) -> dict[str, Any]:
+    """Check the ``[expect]`` keys and convert their bounds to SI.
+
+    Raises
+    ------
+    ScenarioError
+        Unknown key, wrong unit, unknown final mode.
+    """
+    out: dict[str, Any] = {}
+    for key, raw in expect.items():
+        name = f"expect.{key}"
+        if key == "final_mode":
+            text = str(raw).strip().lower() if not isinstance(raw, int) else raw
+            if isinstance(text, int) and text in (-1, 0, 1):
+                out[key] = {text}
+            elif text in _MODES:
+                out[key] = _MODES[text]  # type: ignore[index]
+            else:
+                raise ScenarioError(f"{name}: {raw!r} must be \"traction\", \"slipping\", \"slip+\", \"slip-\" "
+                                    "or -1, 0, 1", file, name)
+            continue
+        check = CHECKS.get(key)
+        if check is None:
+            allowed = ", ".join(["final_mode", *CHECKS])
+            raise ScenarioError(f"{name}: unknown expectation; allowed: {allowed}", file, name)
+        try:
+            out[key] = to_si(raw, check.kind, name)
+        except ParameterError as exc:
+            raise ScenarioError(f"{name}: {raw!r} {exc.rule}", file, name) from None
+    return out
+
+
+def check_expectations(result: SimulationResult, expect: Mapping[str, Any], file: str) -> tuple[bool, list[str]]:
+    """Compare a run with its ``[expect]`` section.
+
+    Returns
+    -------
+    passed : bool
+    lines : list of str
+        One ``figure = value op bound`` text per check, failures marked ``FAIL``.
+    """
+    bounds = parse_expectations(expect, file)
+    figures = measure(result)
+    ok = True
+    lines: list[str] = []
+    for key, bound in bounds.items():
+        if key == "final_mode":
+            final = int(result.mode[-1])
+            good = final in bound
+            lines.append(f"final_mode = {final}{'' if good else ' FAIL'}")
+        else:
+            check = CHECKS[key]
+            value = figures[check.figure]
+            good = bool(np.isfinite(value) and check.compare(value, bound))
+            shown = "not stopped" if not np.isfinite(value) else f"{value:.6g}"
+            lines.append(f"{check.figure} = {shown} {check.symbol} {bound:.6g}{'' if good else ' FAIL'}")
+        ok = ok and good
+    return ok, lines
