@@ -75,6 +75,8 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
         print(f"controller {summary['type']}: {summary['steps']} steps, {summary['failures']} failures, "
               f"solve time median {st['median']:.3g} ms, p99 {st['p99']:.3g} ms, max {st['max']:.3g} ms "
               f"({path})")
+        if summary.get("design"):
+            print(summary["design"])
     if args.plot:
         from .plotting import plot_result
 
@@ -185,6 +187,12 @@ def main(argv: Sequence[str] | None = None) -> int:
         return EXIT_BAD_INPUT
     except KeyboardInterrupt:  # pragma: no cover
         return 130
+    except Exception as err:  # a bug: still one line, the traceback on request
+        if args.debug:
+            raise
+        print(f"error: internal error: {type(err).__name__}: {err} (run with --debug for the traceback)",
+              file=sys.stderr)
+        return EXIT_SOLVER
 
 
 if __name__ == "__main__":  # pragma: no cover

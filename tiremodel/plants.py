@@ -450,13 +450,20 @@ class QuarterCar(_PlantBuilder):
         self.force_scale = max(vehicle.mass * GRAVITY, 100.0)
         self.torque_scale = self.force_scale * tire.params.tire_radius
         super().__init__(tire, distance_profiles=distance_profiles, stop_when_stopped=stop_when_stopped)
+        r, m, J = tire.params.tire_radius, vehicle.mass, vehicle.wheel_inertia
+        V, N, T = ca.SX.sym("V_x"), ca.SX.sym("N"), ca.SX.sym("T")
+        drag = 0.5 * vehicle.air_density * vehicle.drag_area * V * ca.fabs(V)
+        resist = tire.rolling_resistance(V, N) + drag + m * GRAVITY * math.sin(vehicle.angle)
+        self.hub_resistance = ca.Function("hub_resistance", [V, N], [resist], ["V_x", "N"], ["F_resist"])
+        """Rolling resistance + drag + grade force on the hub [N], opposing forward motion."""
+        F_req = (r * T / J + resist / m) / (1.0 / m + r**2 / J)
+        self.traction_force_required = ca.Function(
+            "traction_force_required", [V, T, N], [F_req], ["V_x", "T_axle", "N"], ["F_req"]
+        )
+        """Road force that keeps a rigid tire rolling (v_s = 0) under axle torque T [N]."""
 
     def _resistances(self, s: dict[str, ca.SX]) -> ca.SX:
-        veh = self.vehicle
-        V = s["V_x"]
-        drag = 0.5 * veh.air_density * veh.drag_area * V * ca.fabs(V)
-        grade = veh.mass * GRAVITY * math.sin(veh.angle)
-        return self.tire.rolling_resistance(V, s["in_N"]) + drag + grade
+        return self.hub_resistance(s["V_x"], s["in_N"])
 
     def _required_force(self, s, T_free, resist):
         """F_req in closed form, F_c as a function of F_x, and the holding torque."""
@@ -465,7 +472,7 @@ class QuarterCar(_PlantBuilder):
         m, J = self.vehicle.mass, self.vehicle.wheel_inertia
         V, W, b = s["V_x"], s["Omega"], s["brake"]
         if not self.compliance:
-            free = (r * T_free / J + resist / m) / (1.0 / m + r**2 / J)
+            free = self.traction_force_required(V, T_free, s["in_N"])
             F_req = ca.if_else(ca.fabs(b) < 0.5, resist, free)
             return F_req, (lambda F: F), (lambda F, F_c: r * F)
         if not self.inertia:

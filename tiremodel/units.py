@@ -93,6 +93,8 @@ class Kind(enum.Enum):
     INVERSE_VELOCITY = ("s/m", "an inverse velocity", "s/m")
     INVERSE_VELOCITY_SQUARED = ("(s/m)^2", "an inverse velocity squared", "(s/m)^2")
     ACCELERATION = ("m/s^2", "an acceleration", "m/s^2")
+    TORQUE_RATE = ("N*m/s", "a torque rate", "N*m/s")
+    FREQUENCY = ("Hz", "a frequency", "Hz")
     DIMENSIONLESS = ("dimensionless", "a dimensionless number", "%")
 
     def __init__(self, si_unit: str, noun: str, example: str) -> None:

@@ -1,0 +1,309 @@
+"""The traction-control / ABS model-predictive controller.
+
+At every sample the controller reads the measured V_x and Omega, the driver's
+torque demand, the normal force and the road friction, and returns the axle
+torque. It passes on as much of the demand as the road carries while keeping
+the tire in traction:
+
+- the prediction model is the smooth quarter car (:mod:`mpc.smooth`),
+  integrated by implicit Euler over the horizon (the slip dynamics are much
+  faster than the sample time, and implicit Euler is stable for them);
+- the torque is bounded by the demand (0 <= T <= demand when driving,
+  demand <= T <= 0 when braking) and by what traction allows: the force the
+  tire needs to keep rolling, the quarter car's ``traction_force_required``
+  (the very function the hybrid simulator's breakaway guard uses), is kept
+  within ``traction_margin * F_s``;
+- the objective follows the demand, penalises torque steps and minimises the
+  slip beyond the smooth law's traction band (``weight_slip``), so a slipping
+  tire is brought back into traction first;
+- the problem is built once as a parametric QP of the real-time iteration
+  (the dynamics linearised around the shifted previous solution) and solved
+  with a warm start, ``iterations`` times per sample.
+
+A failed or non-finite solve never reaches the plant: the controller falls
+back to the shifted previous plan (or to zero torque when there is none),
+counts the failure and records the time and state.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field
+from typing import Any
+
+import casadi as ca
+import numpy as np
+
+from tiremodel import Tire, VehicleParameters
+from tiremodel.errors import ParameterError
+
+from .smooth import SmoothingWidths, SmoothQuarterCar
+
+__all__ = ["MPCConfig", "SolveRecord", "TractionMPC"]
+
+
+@dataclass(frozen=True)
+class MPCConfig:
+    """Settings of :class:`TractionMPC` (the scenario's ``[controller]`` section).
+
+    Parameters
+    ----------
+    horizon : int
+        Prediction steps.
+    sample_time : float
+        [s].
+    weight_tracking : float
+        Weight on ((T - demand) / T_ref)^2, T_ref = mu_s*N*r.
+    weight_rate : float
+        Weight on ((T_k - T_{k-1}) / T_ref)^2.
+    weight_slip : float
+        Weight on (excess slip / v_traction_threshold)^2, the slip beyond the
+        smooth law's traction band.
+    traction_margin : float
+        Fraction of the static limit the controller may ask of the road, in (0, 1].
+    torque_rate_limit : float or None
+        Largest |dT/dt| [N*m/s]; None for no limit.
+    widths : SmoothingWidths
+        Of the prediction model's friction law.
+    qp_solver : str
+        CasADi conic plugin (``"qrqp"``, ``"osqp"`` ...).
+    iterations : int
+        Real-time iterations (QP solves) per sample.
+    """
+
+    horizon: int = 20
+    sample_time: float = 0.01
+    weight_tracking: float = 1.0
+    weight_rate: float = 0.01
+    weight_slip: float = 1.0
+    traction_margin: float = 0.98
+    torque_rate_limit: float | None = None
+    widths: SmoothingWidths = field(default_factory=SmoothingWidths)
+    qp_solver: str = "qrqp"
+    iterations: int = 1
+
+    def __post_init__(self) -> None:
+        if not (isinstance(self.horizon, int) and 1 <= self.horizon <= 500):
+            raise ParameterError("horizon", self.horizon, "must be a whole number from 1 to 500")
+        if not (math.isfinite(self.sample_time) and self.sample_time > 0):
+            raise ParameterError("sample_time", self.sample_time, "must be > 0 [s]")
+        for name in ("weight_tracking", "weight_rate", "weight_slip"):
+            v = getattr(self, name)
+            if not (math.isfinite(v) and v >= 0):
+                raise ParameterError(name, v, "must be >= 0")
+        if not (0 < self.traction_margin <= 1):
+            raise ParameterError("traction_margin", self.traction_margin, "must be in (0, 1]")
+        if self.torque_rate_limit is not None and not self.torque_rate_limit > 0:
+            raise ParameterError("torque_rate_limit", self.torque_rate_limit, "must be > 0 [N*m/s]")
+        if not (isinstance(self.iterations, int) and 1 <= self.iterations <= 50):
+            raise ParameterError("iterations", self.iterations, "must be a whole number from 1 to 50")
+
+
+@dataclass(frozen=True)
+class SolveRecord:
+    """One controller sample: when, how long, how many QP iterations, and how it ended."""
+
+    t: float
+    solve_time_ms: float
+    iterations: int
+    status: str
+    success: bool
+    torque: float
+
+
+class TractionMPC:
+    """Traction control and ABS by MPC on the smooth quarter car, built once, solved many times.
+
+    Parameters
+    ----------
+    tire : Tire
+    vehicle : VehicleParameters
+    config : MPCConfig, optional
+
+    Examples
+    --------
+    >>> from tiremodel import TireParameters
+    >>> tire = Tire(TireParameters(static_friction_coefficient=0.3, kinetic_friction_coefficient=0.2))
+    >>> veh = VehicleParameters(mass=400.0, wheel_inertia=1.2)
+    >>> ctl = TractionMPC(tire, veh)
+    >>> T = ctl(0.0, V_x=0.0, Omega=0.0, demand=1460.0, N=veh.default_normal_force)
+    >>> 0.0 < T < 1460.0       # passes on what the road carries, not the demand
+    True
+    """
+
+    def __init__(self, tire: Tire, vehicle: VehicleParameters, config: MPCConfig | None = None) -> None:
+        self.tire = tire
+        self.vehicle = vehicle
+        self.config = cfg = config or MPCConfig()
+        self.model = SmoothQuarterCar(tire, vehicle, cfg.widths)
+        p = tire.params
+        H, dt = cfg.horizon, cfg.sample_time
+        # slip beyond this is penalised: inside the traction tolerance, so that a slipping tire is
+        # steered to where it can lock, and above the smooth law's own slip at the margin
+        self.v_band = max(0.5 * p.v_traction_threshold, cfg.widths.slip_at(min(cfg.traction_margin, 0.999)))
+        nx = 2
+        self._n = (nx * H, H, H)  # states X_1..X_H, torques U_0..U_{H-1}, excess slip E_1..E_H
+        nw = sum(self._n)
+        w = ca.SX.sym("w", nw)
+        wb = ca.SX.sym("w_bar", nw)
+        x0 = ca.SX.sym("x0", nx)
+        demand, N, T_prev, T_ref = (ca.SX.sym(n) for n in ("demand", "N", "T_prev", "T_ref"))
+        M = ca.SX.sym("M", 2)
+
+        def split(v: ca.SX) -> tuple[ca.SX, ca.SX, ca.SX]:
+            return ca.reshape(v[: nx * H], nx, H), v[nx * H : nx * H + H], v[nx * H + H :]
+
+        def defects(v: ca.SX) -> ca.SX:
+            X, U, _ = split(v)
+            out, prev = [], x0
+            for k in range(H):
+                out.append(X[:, k] - prev - dt * self.model.ode(X[:, k], U[k], N, M))
+                prev = X[:, k]
+            return ca.vertcat(*out)
+
+        # the guess's states follow from its torques through the nonlinear model (implicit Euler,
+        # Newton per step), so that every QP linearises a consistent trajectory
+        Xn, Xp, Un = ca.SX.sym("X_next", nx), ca.SX.sym("X_prev", nx), ca.SX.sym("U")
+        step = ca.Function("implicit_euler", [Xn, Xp, Un, N, M], [Xn - Xp - dt * self.model.ode(Xn, Un, N, M)])
+        solve_step = ca.rootfinder("implicit_euler_step", "newton", step, {"error_on_fail": False})
+        U_roll = ca.MX.sym("U", H)
+        x_roll, N_roll, M_roll = ca.MX.sym("x0", nx), ca.MX.sym("N"), ca.MX.sym("M", 2)
+        states, prev = [], x_roll
+        for k in range(H):
+            prev = solve_step(prev, prev, U_roll[k], N_roll, M_roll)
+            states.append(prev)
+        self._rollout = ca.Function("rollout", [x_roll, U_roll, N_roll, M_roll], [ca.horzcat(*states)],
+                                    ["x0", "U", "N", "M"], ["X"])
+        d_bar = defects(wb)
+        dynamics = d_bar + ca.mtimes(ca.jacobian(d_bar, wb), w - wb)
+        X, U, E = split(w)
+        obj = 0
+        slip, rate = [], []
+        for k in range(H):
+            v_s = self.model.slip_velocity(X[:, k])
+            prev = T_prev if k == 0 else U[k - 1]
+            obj += cfg.weight_tracking * ((U[k] - demand) / T_ref) ** 2
+            obj += cfg.weight_rate * ((U[k] - prev) / T_ref) ** 2
+            obj += cfg.weight_slip * ((E[k] / p.v_traction_threshold) ** 2 + 1e-3 * (v_s / self.v_band) ** 2)
+            slip += [v_s - E[k], -v_s - E[k]]
+            rate.append(U[k] - prev)
+        g = ca.vertcat(dynamics, *slip, *rate)
+        params = ca.vertcat(x0, demand, N, M, T_prev, T_ref, wb)
+        self._n_g = (nx * H, 2 * H, H)
+        opts: dict[str, Any] = {"error_on_fail": False}
+        if cfg.qp_solver == "qrqp":
+            opts.update(print_iter=False, print_header=False, print_info=False)
+        elif cfg.qp_solver == "osqp":
+            opts.update({"osqp": {"verbose": False, "eps_abs": 1e-7, "eps_rel": 1e-7, "max_iter": 10000}})
+        try:
+            self._qp = ca.qpsol("traction_mpc", cfg.qp_solver, {"x": w, "p": params, "f": obj, "g": g}, opts)
+        except RuntimeError as exc:
+            raise ParameterError("qp_solver", cfg.qp_solver, f"is not a usable CasADi conic plugin: {exc}") from None
+        self.records: list[SolveRecord] = []
+        self.failures: list[tuple[float, str, tuple[float, float]]] = []
+        self.reset()
+
+    # -- state of the controller ---------------------------------------------------------
+    def reset(self) -> None:
+        """Forget the previous plan and the records."""
+        self._w: np.ndarray | None = None
+        self._lam_x: np.ndarray | None = None
+        self._lam_a: np.ndarray | None = None
+        self._T_prev = 0.0
+        self.records = []
+        self.failures = []
+
+    def torque_bounds(self, V_x: float, demand: float, N: float, M: tuple[float, float]) -> tuple[float, float]:
+        """Axle torques [N*m] the demand allows and that keep |F_req| <= margin*F_s."""
+        lo, hi = min(0.0, demand), max(0.0, demand)
+        F_s = float(self.tire.friction_limits(0.0, N, list(M))[0])
+        b = float(self.model.traction_force_required(V_x, 0.0, N))
+        a = float(self.model.traction_force_required(V_x, 1.0, N)) - b
+        limit = self.config.traction_margin * F_s
+        t1, t2 = sorted(((-limit - b) / a, (limit - b) / a))
+        lo2, hi2 = max(lo, t1), min(hi, t2)
+        if lo2 > hi2:  # traction cannot be kept (a grade beyond the friction): stay within the demand
+            lo2 = hi2 = min(max(0.0, lo), hi)
+        return lo2, hi2
+
+    def _guess(self, x0: np.ndarray, lo: float, hi: float) -> np.ndarray:
+        H = self.config.horizon
+        n_x, n_u, _ = self._n
+        if self._w is None:
+            X = np.tile(x0, H)
+            U = np.full(H, min(max(self._T_prev, lo), hi))
+            return np.concatenate([X, U, np.zeros(H)])
+        w = self._w
+        X = w[:n_x].reshape(H, 2)
+        U = w[n_x : n_x + n_u]
+        E = w[n_x + n_u :]
+        X = np.vstack([X[1:], X[-1:]])
+        return np.concatenate([X.ravel(), np.clip(np.r_[U[1:], U[-1]], lo, hi), np.r_[E[1:], E[-1]]])
+
+    def __call__(self, t: float, *, V_x: float, Omega: float, demand: float, N: float,
+                 M: tuple[float, float] = (0.0, 0.0)) -> float:
+        """The axle torque [N*m] to hold until the next sample.
+
+        Parameters
+        ----------
+        t : float
+            Time [s] (for the records).
+        V_x, Omega : float
+            Measured hub speed [m/s] and axle angular velocity [rad/s].
+        demand : float
+            The driver's torque demand [N*m]; negative is braking.
+        N : float
+            Normal force [N].
+        M : tuple of float
+            [mu_s, mu_k] as the physical-signal port reads them (ignored by the
+            fixed and table friction models).
+        """
+        cfg = self.config
+        H = cfg.horizon
+        n_x, n_u, n_e = self._n
+        lo, hi = self.torque_bounds(V_x, demand, N, M)
+        x0 = np.array([V_x, Omega], dtype=float)
+        mu_s = float(self.tire.friction_coefficients(0.0, list(M))[0])
+        T_ref = max(mu_s * max(N, self.tire.params.F_vertical_threshold) * self.tire.params.tire_radius, 1.0)
+        lbx = np.concatenate([np.full(n_x, -np.inf), np.full(n_u, lo), np.zeros(n_e)])
+        ubx = np.concatenate([np.full(n_x, np.inf), np.full(n_u, hi), np.full(n_e, np.inf)])
+        ng_d, ng_s, ng_r = self._n_g
+        rate = cfg.torque_rate_limit * cfg.sample_time if cfg.torque_rate_limit else np.inf
+        lbg = np.concatenate([np.zeros(ng_d), np.full(ng_s, -np.inf), np.full(ng_r, -rate)])
+        ubg = np.concatenate([np.zeros(ng_d), np.full(ng_s, self.v_band), np.full(ng_r, rate)])
+        start = time.perf_counter()
+        w = self._guess(x0, lo, hi)
+        X_roll = np.asarray(self._rollout(x0, w[n_x : n_x + n_u], N, list(M)))
+        if np.all(np.isfinite(X_roll)):
+            w[:n_x] = X_roll.T.ravel()
+        iterations, ok, status = 0, True, "success"
+        lam_x, lam_a = self._lam_x, self._lam_a
+        for _ in range(cfg.iterations):
+            p = np.concatenate([x0, [demand, N], M, [self._T_prev, T_ref], w])
+            args: dict[str, Any] = {"x0": w, "p": p, "lbx": lbx, "ubx": ubx, "lbg": lbg, "ubg": ubg}
+            if lam_x is not None:
+                args.update(lam_x0=lam_x, lam_g0=lam_a)
+            sol = self._qp(**args)
+            stats = self._qp.stats()
+            iterations += int(stats.get("iter_count", 0))
+            w_new = np.asarray(sol["x"]).ravel()
+            if not stats.get("success", False) or not np.all(np.isfinite(w_new)):
+                ok, status = False, str(stats.get("return_status", "failed"))
+                break
+            w = w_new
+            lam_x, lam_a = np.asarray(sol["lam_x"]).ravel(), np.asarray(sol["lam_g"]).ravel()
+        elapsed = (time.perf_counter() - start) * 1e3
+        if ok:
+            self._w, self._lam_x, self._lam_a = w, lam_x, lam_a
+            torque = float(w[n_x])
+        else:
+            fallback = self._guess(x0, lo, hi)[n_x] if self._w is not None else min(max(0.0, lo), hi)
+            torque = float(fallback)
+            self.failures.append((t, status, (V_x, Omega)))
+            self._w = None if self._w is None else self._guess(x0, lo, hi)
+            self._lam_x = self._lam_a = None
+        torque = float(min(max(torque, lo), hi))
+        self._T_prev = torque
+        self.records.append(SolveRecord(t, elapsed, iterations, status, ok, torque))
+        return torque
