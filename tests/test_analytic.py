@@ -366,11 +366,6 @@ def test_normal_force_step_below_threshold_breaks_traction(make):
     np.testing.assert_allclose(res.V_x[after], v_step, rtol=REL)
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="bug: the N_eff gate is not an event while slipping; the jump of F_k = mu_k*N_eff at "
-    "N = F_vertical_threshold inside an IDAS step makes IDAS fail (IDA_TOO_MUCH_WORK, SolverError)",
-)
 def test_normal_force_ramp_through_threshold_while_slipping(make):
     # Slipping (V0 = 5 m/s, Omega0 = 30 rad/s: v_s = +4 m/s), T = 0, N ramps from 100 N
     # to 0 over 1 s and crosses F_vertical_threshold = 10 N at t = 0.9 s. Until then

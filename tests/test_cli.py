@@ -417,9 +417,6 @@ def test_braking_breakaway_with_kinetic_close_to_static(tmp_path):
                                rtol=1e-7)
 
 
-@pytest.mark.xfail(strict=True, reason="bug: initially slipping at v_s = 0 (wheel_speed auto) under a brake demand "
-                                       "starts in SLIP+ and the slip-reversal guard, 0 at the start, never fires "
-                                       "inside the IDAS call: F_x = +mu_k*N pushes the braked car forward until the wheel stops")
 def test_braking_from_rolling_when_initially_slipping(tmp_path):
     # default initial_traction_state (slipping), rolling start, a brake far above the static limit:
     # the wheel slows at once, v_s < 0 from t = 0+, F_x = -mu_k*N and the hub slows at mu_k*g throughout
@@ -561,8 +558,6 @@ def test_characterisation_rig_sweep_force_magnitude(characterisation_report):
     assert (c["mode"] != 0).all()  # a rigid tire on the rig only slips
 
 
-@pytest.mark.xfail(strict=True, reason="bug: a rigid tire on the rig starting exactly at rolling (v_s = 0) stays in "
-                                       "SLIP+ while braking: F_x > 0 and mode +1 for the whole sweep")
 def test_characterisation_rig_sweep_force_sign(characterisation_report):
     _, report = characterisation_report
     _, c = read_csv(report / "rig_slip_sweep_table.csv")
@@ -635,8 +630,6 @@ def test_module_entry_point_debug_shows_the_traceback(tmp_path):
     assert proc.stderr.splitlines()[-1].startswith("error: bad.toml: tire.tire_radius")
 
 
-@pytest.mark.xfail(strict=True, reason="bug: the top-level --debug (tiremodel --debug simulate ...) is overwritten "
-                                       "by the subcommand's --debug default and has no effect")
 def test_top_level_debug_flag_shows_the_traceback(tmp_path, capsys):
     path = write(tmp_path, "bad.toml", scenario(tire={"tire_radius": "0.3 psi"}))
     assert main(["--debug", "simulate", str(path), "--out", str(tmp_path / "r.csv")]) == 2

@@ -29,7 +29,16 @@ from dataclasses import dataclass
 import numpy as np
 import pytest
 
-from tiremodel import GRAVITY, HybridSimulator, InitialState, Profile, QuarterCar, Tire, TireParameters, VehicleParameters
+from tiremodel import (
+    GRAVITY,
+    HybridSimulator,
+    InitialState,
+    Profile,
+    QuarterCar,
+    Tire,
+    TireParameters,
+    VehicleParameters,
+)
 
 pytestmark = pytest.mark.filterwarnings("ignore:Event support is experimental")
 
@@ -196,8 +205,6 @@ LAUNCH = ((0.0, 0.3, 0.5), (0.0, 1500.0, 300.0))
 BRAKE_RELEASE = ((0.0, 0.3, 0.6, 0.7), (0.0, -2000.0, -2000.0, -300.0))
 BRAKE_SHORT = ((0.0, 0.3, 0.4), (0.0, -1800.0, -200.0))
 
-MISSED_LOCK = ("bug: the lock at the band edge is dropped when IDAS locates the crossing with |v_s| a little "
-               "above v_traction_threshold; the tire slips on past the lock on the wrong side")
 CASES = {
     "launch-rolling-resistance": Case(LAUNCH, 2.0, 1.5, (0.1, 0.25, 0.4, 0.55, 0.6, 0.8, 1.5), c_rr=0.015),
     "launch-drag": Case(LAUNCH, 2.0, 1.5, (0.1, 0.25, 0.4, 0.55, 0.6, 0.8, 1.5), drag_area=0.8),
@@ -206,9 +213,7 @@ CASES = {
     "brake-release-resistance-drag": Case(BRAKE_RELEASE, 20.0, 2.0, (0.1, 0.25, 0.5, 0.65, 0.75, 1.0, 2.0),
                                           c_rr=0.015, drag_area=0.8),
 }
-XFAIL = {"launch-drag", "brake-release-resistance-drag"}
-PARAMS = [pytest.param(k, marks=pytest.mark.xfail(strict=True, reason=MISSED_LOCK)) if k in XFAIL else k
-          for k in CASES]
+PARAMS = list(CASES)
 IDAS_NAMES = {"breakaway": "breakaway", "band": "lock", "wheel stops": "brake locks wheel",
               "release": "brake releases"}
 

@@ -135,21 +135,8 @@ SCENARIOS = {
                             vehicle=VehicleParameters(mass=M, wheel_inertia=J, drag_area=0.8)),
 }
 
-# Known bugs, by (invariant, scenario). Each is a strict xfail: it must fail today.
-MISSED_LOCK = ("bug: the lock at the traction band edge is dropped when IDAS locates the crossing with "
-               "|v_s| a little above v_traction_threshold (rejected beyond 1e-9 relative, the band entry is "
-               "undone, the guard is never re-armed); the tire keeps slipping on the wrong side")
-MISSED_LOCK_SCENARIOS = ("fixed-slipping-start", "drag-launch", "compliance-spin-start", "inertia-slipping-start")
-KNOWN = {
-    **{("slip_force_sign", name): MISSED_LOCK for name in MISSED_LOCK_SCENARIOS},
-    **{("dissipation", name): MISSED_LOCK for name in MISSED_LOCK_SCENARIOS},
-    ("modes", "inertia-slipping-start"): MISSED_LOCK,  # never reaches traction
-}
-
-
 def cases(invariant: str):
-    return [pytest.param(name, marks=pytest.mark.xfail(strict=True, reason=KNOWN[(invariant, name)]))
-            if (invariant, name) in KNOWN else name for name in SCENARIOS]
+    return list(SCENARIOS)
 
 
 @functools.lru_cache(maxsize=None)

@@ -102,11 +102,11 @@ def test_one_si_unit_of_every_kind_is_one(kind: Kind) -> None:
     [
         ("0.3 psi", Kind.LENGTH, r'has unit "psi" \(a pressure\), expected a length such as "m"'),
         ("1 kg/s", Kind.LENGTH, r"\(a damping\), expected a length"),
-        ("1 Hz", Kind.ANGULAR_VELOCITY, r"\(a frequency, with no angle\), expected an angular velocity"),
+        ("1 Hz", Kind.ANGULAR_VELOCITY, r"\(a frequency\), expected an angular velocity"),
         ("5 1/s", Kind.ANGULAR_VELOCITY, r"a frequency"),
         ("0.1 rad", Kind.DIMENSIONLESS, r"\(an angle\), expected a dimensionless number"),
         ("1 rad*m", Kind.LENGTH, r"expected a length"),
-        ("1 W", Kind.FORCE, r"dimension \[mass\]"),
+        ("1 W", Kind.FORCE, r"has unit \"W\" \(a torque rate\), expected a force"),
         ("20 degC", Kind.LENGTH, r"temperature"),
         ("1 km**9999999", Kind.LENGTH, r"expected a length"),
         ("1 foo", Kind.LENGTH, r'has an unknown unit "foo"'),

@@ -150,12 +150,12 @@ def _parser() -> argparse.ArgumentParser:
     sp.add_argument("--out", required=True, help="RESULT.csv")
     sp.add_argument("--events", help="EVENTS.csv: one row per mode change")
     sp.add_argument("--plot", help="figure file (PNG, PDF, SVG)")
-    sp.add_argument("--debug", action="store_true", help="show tracebacks")
+    sp.add_argument("--debug", action="store_true", default=argparse.SUPPRESS, help="show tracebacks")
     sp.set_defaults(func=_cmd_simulate)
     rp = sub.add_parser("run", help="run every scenario under the paths and check its [expect]")
     rp.add_argument("paths", nargs="+")
     rp.add_argument("--report", help="directory for each scenario's results and report.json")
-    rp.add_argument("--debug", action="store_true", help="show tracebacks")
+    rp.add_argument("--debug", action="store_true", default=argparse.SUPPRESS, help="show tracebacks")
     rp.set_defaults(func=_cmd_run)
     try:
         from mpc.cli import add_commands

@@ -33,7 +33,7 @@ import numpy as np
 from .errors import ExtrapolationError, InconsistentStateError, SolverError, TireModelError
 from .options import InitialTractionState
 from .parameters import TireParameters
-from .plants import FROZEN, Guard, PlantModel
+from .plants import BAND_HYSTERESIS, FROZEN, Guard, PlantModel
 from .profiles import Basis, Profile
 from .results import Event, SimulationResult
 
@@ -231,7 +231,10 @@ class ModeMachine:
         trial = X.copy()
         for sigma in (prefer, -prefer):
             trial[self.i_mode] = 2 * sigma
-            if sigma * self.info(t, trial, U)["v_s"] >= 0:
+            info = self.info(t, trial, U)
+            # at v_s = 0 exactly the side is the one the slip moves into
+            moving = info["v_s"] if abs(info["v_s"]) > 1e-12 else info["dv_s"]
+            if sigma * moving >= 0:
                 return sigma
         return None
 
@@ -247,7 +250,7 @@ class ModeMachine:
             return X
         p = self.params
         before = self.info(t, X, U)
-        if abs(before["v_s"]) > p.v_traction_threshold * (1 + 1e-9):
+        if abs(before["v_s"]) > p.v_traction_threshold * (1 + BAND_HYSTERESIS):
             return X
         trial = X.copy()
         trial[self.i_mode] = 0.0
@@ -297,7 +300,7 @@ class ModeMachine:
         if p.initial_traction_state is InitialTractionState.TRACTION and self.model.can_lock:
             if abs(v_s) > v_tol:
                 raise InconsistentStateError(
-                    f"initial_traction_state = \"{p.initial_traction_state.value}\" but the initial slip velocity "
+                    f"tire.initial_traction_state = \"{p.initial_traction_state.value}\" but the initial slip velocity "
                     f"r*Omega - V_x = {v_s:.6g} m/s exceeds v_traction_threshold = {v_tol:.6g} m/s; "
                     f"set initial.wheel_speed = \"auto\" or start slipping"
                 )
@@ -421,6 +424,12 @@ class HybridSimulator:
         if held_torque is not None:
             k = self.model.channels.index("T")
             U[2 * k], U[2 * k + 1] = held_torque, 0.0
+        # a segment that starts where N crosses the engagement threshold starts on the side it heads
+        # to, so that N_eff does not jump within IDAS's first step
+        k = self.model.channels.index("N")
+        thr = self.params.F_vertical_threshold
+        if U[2 * k + 1] != 0.0 and abs(U[2 * k] - thr) <= 1e-9 * thr:
+            U[2 * k] = thr + math.copysign(1e-9 * thr, U[2 * k + 1])
         return U
 
     def _x0(self, initial: InitialState, inputs: Mapping[str, Profile]) -> np.ndarray:
@@ -502,6 +511,10 @@ class HybridSimulator:
         for prof in inputs.values():
             if prof.basis is Basis.TIME:
                 breaks.update(b for b in prof.breaks() if 0.0 < b < t_end)
+        normal = inputs.get("N")
+        if normal is not None and normal.basis is Basis.TIME:
+            # N_eff jumps where N crosses the engagement threshold: restart IDAS there
+            breaks.update(b for b in normal.crossings(self.params.F_vertical_threshold) if 0.0 < b < t_end)
         if controller is not None:
             if not sample_time or sample_time <= 0:
                 raise ValueError("a controller needs a sample_time > 0")

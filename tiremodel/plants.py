@@ -36,6 +36,8 @@ from .profiles import Profile
 from .tire import Tire
 
 __all__ = [
+    "BAND_HYSTERESIS",
+    "FORCE_HYSTERESIS",
     "GRAVITY",
     "FROZEN",
     "CHANNELS",
@@ -59,20 +61,20 @@ CHANNELS = ("T", "N", "mu_s", "mu_k")
 class Guard:
     """Indices of the zero-crossing indicators (all positive while the mode holds)."""
 
-    BREAKAWAY = 0  # traction: F_s - |F_req|
-    UNLOAD = 1  # traction: N - F_vertical_threshold
+    UNLOAD = 0  # traction: N - F_vertical_threshold
+    BREAKAWAY = 1  # traction: F_s - |F_req|
     ENTER_BAND = 2  # slipping outside the band: sigma*v_s - v_tol
-    LEAVE_BAND = 3  # slipping inside the band: v_tol - sigma*v_s
+    LEAVE_BAND = 3  # slipping inside the band: (1 + BAND_HYSTERESIS)*v_tol - sigma*v_s
     REVERSE = 4  # slipping inside the band: sigma*v_s
-    LOCK = 5  # slipping inside the band: |F_req| - F_s
+    LOCK = 5  # slipping inside the band: |F_req| - (1 - FORCE_HYSTERESIS)*F_s
     TABLE = 6  # slipping, extrapolation Error: distance of S to the table's ends
     BRAKE_TURN = 7  # wheel turning in direction b: b*Omega
     BRAKE_HOLD = 8  # brake holding: |T| - |T_hold| under a brake demand
     STOP = 9  # stop_when = "stopped": V_x
     FIRST_STEP = 10  # then one per step of a profile over distance: x_k - x
     NAMES = (
-        "breakaway",
         "normal force below threshold",
+        "breakaway",
         "enter traction band",
         "leave traction band",
         "slip reversal",
@@ -82,6 +84,17 @@ class Guard:
         "brake releases",
         "stopped",
     )
+
+
+BAND_HYSTERESIS = 1e-3
+"""The band is left at (1 + this)*v_traction_threshold and entered at v_traction_threshold.
+
+IDAS locates a crossing to within a small error; without the gap, a state
+found just past the band's edge would both enter and leave it, and the guard
+that should fire next would start out negative, which IDAS never fires."""
+
+FORCE_HYSTERESIS = 1e-6
+"""A slipping tire locks once |F_req| <= (1 - this)*F_s and breaks away at |F_req| > F_s (same reason)."""
 
 
 @dataclass(frozen=True)
@@ -319,10 +332,10 @@ class _PlantBuilder:
         g = self._guards(cl)
         guards = ca.Function("guards", [t, X, U], [g], ["t", "X", "U"], ["g"])
         info_names = ["F_req", "F_s", "F_k", "N", "N_eff", "v_s", "T", "T_hold", "S", "margin", "V_x", "Omega",
-                      "v_kin"]
+                      "v_kin", "dv_s"]
         T_hold = cl["T_hold"]
         info_vals = [cl["F_req"], cl["F_s"], cl["F_k"], cl["in_N"], cl["N_eff"], cl["v_s"], cl["in_T"], T_hold,
-                     cl["S"], self.tire.table_margin(cl["S_table"]), cl["V_x"], cl["Omega"], cl["v_kin"]]
+                     cl["S"], self.tire.table_margin(cl["S_table"]), cl["V_x"], cl["Omega"], cl["v_kin"], cl["dv_s"]]
         info = ca.Function("mode_info", [t, X, U], info_vals, ["t", "X", "U"], info_names)
 
         out_names = ["S", "v_s", "F_x", "F_rr", "N", "mu_s", "mu_k", "T", "F_s", "F_k", "corrected", "V_x", "Omega",
@@ -357,13 +370,14 @@ class _PlantBuilder:
         w = sigma * cl["v_s"]
         Fsc = self.force_scale
         one = ca.SX(1.0)
+        lock = (ca.fabs(cl["F_req"]) - (1 - FORCE_HYSTERESIS) * cl["F_s"]) / Fsc
         g = [
-            ca.if_else(traction, (cl["F_s"] - ca.fabs(cl["F_req"])) / Fsc, one),
             ca.if_else(traction, (cl["in_N"] - p.F_vertical_threshold) / Fsc, one),
+            ca.if_else(traction, (cl["F_s"] - ca.fabs(cl["F_req"])) / Fsc, one),
             ca.if_else(outside, (w - v_tol) / v_tol, one),
-            ca.if_else(inside, (v_tol - w) / v_tol, one),
+            ca.if_else(inside, ((1 + BAND_HYSTERESIS) * v_tol - w) / v_tol, one),
             ca.if_else(inside, w / v_tol, one),
-            ca.if_else(inside, (ca.fabs(cl["F_req"]) - cl["F_s"]) / Fsc, one) if self._can_lock() else one,
+            ca.if_else(inside, lock, one) if self._can_lock() else one,
             one,
             one,
             one,
@@ -506,6 +520,7 @@ class QuarterCar(_PlantBuilder):
             eq["d_Omega_t"] = r * (F_c - F_x) / p.I_tire
         eq["Omega_t"] = W_t
         eq["du"] = du
+        eq["dv_s"] = r * eq["d_Omega_t" if self.inertia else "d_Omega"] - eq["d_V_x"]
         S, v_s = self.tire.slip(V, W_t)
         eq["S"], eq["v_s"] = S, v_s
         drag = 0.5 * self.vehicle.air_density * self.vehicle.drag_area * V * ca.fabs(V)
@@ -617,6 +632,7 @@ class TestRig(_PlantBuilder):
             eq["d_u"] = du
             eq["d_Omega_t"] = r * (F_c - F_x) / p.I_tire
         eq["Omega_t"] = W_t
+        eq["dv_s"] = r * (eq["d_Omega_t"] if self.inertia else eq["slope_Omega"]) - eq["slope_V_x"]
         S, v_s = self.tire.slip(V, W_t)
         eq["S"], eq["v_s"] = S, v_s
         eq["d_W_axle"] = r * F_c * W

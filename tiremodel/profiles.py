@@ -116,6 +116,18 @@ class Profile:
         """Breakpoints where the value or its slope changes (segment boundaries)."""
         return tuple(sorted(set(self.breakpoints))) if len(self.breakpoints) > 1 else ()
 
+    def crossings(self, level: float) -> tuple[float, ...]:
+        """Times (or distances) where a linear profile passes through ``level``."""
+        if self.interpolation is ProfileInterpolation.PREVIOUS:
+            return ()
+        out = []
+        bp, val = self.breakpoints, self.values
+        for k in range(len(bp) - 1):
+            a, b = val[k] - level, val[k + 1] - level
+            if a * b < 0 and bp[k + 1] > bp[k]:
+                out.append(bp[k] + (bp[k + 1] - bp[k]) * a / (a - b))
+        return tuple(out)
+
     def steps(self) -> tuple[float, ...]:
         """Breakpoints where the value jumps (every one of a held profile, repeated ones of a linear one)."""
         bp, val = self.breakpoints, self.values
