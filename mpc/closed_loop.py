@@ -89,7 +89,7 @@ def build_controller(scn: Scenario) -> tuple[Callable[..., float], float, str]:
             config = MPCConfig(
                 horizon=cfg.get("horizon", 20), sample_time=sample_time,
                 weight_tracking=cfg.get("weight_tracking", 1.0), weight_rate=cfg.get("weight_rate", 0.01),
-                weight_slip=cfg.get("weight_slip", 1.0), traction_margin=cfg.get("traction_margin", 0.98),
+                weight_slip=cfg.get("weight_slip", 1.0), traction_margin=cfg.get("traction_margin", 0.99),
                 torque_rate_limit=cfg.get("torque_rate_limit"), widths=widths,
                 qp_solver=cfg.get("qp_solver", "qrqp"), iterations=cfg.get("iterations", 1),
             )

@@ -77,7 +77,7 @@ class MPCConfig:
     weight_tracking: float = 1.0
     weight_rate: float = 0.01
     weight_slip: float = 1.0
-    traction_margin: float = 0.98
+    traction_margin: float = 0.99
     torque_rate_limit: float | None = None
     widths: SmoothingWidths = field(default_factory=SmoothingWidths)
     qp_solver: str = "qrqp"

@@ -66,6 +66,7 @@ CHECKS: dict[str, Check] = {
     "min_stopping_distance": Check("stopping_distance", operator.ge, ">=", Kind.LENGTH),
     "max_stopping_time": Check("stopping_time", operator.le, "<=", Kind.TIME),
     "min_traction_fraction": Check("traction_fraction", operator.ge, ">=", Kind.DIMENSIONLESS),
+    "max_traction_fraction": Check("traction_fraction", operator.le, "<=", Kind.DIMENSIONLESS),
     "max_final_speed": Check("final_speed", operator.le, "<=", Kind.VELOCITY),
     "min_final_speed": Check("final_speed", operator.ge, ">=", Kind.VELOCITY),
     "min_distance": Check("distance", operator.ge, ">=", Kind.LENGTH),

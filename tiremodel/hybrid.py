@@ -404,9 +404,11 @@ class HybridSimulator:
             opts = {
                 "transition": self._transition,
                 "max_events": self.options.max_events,
+                "max_event_iter": 100,
+                "event_tol": 1e-12,
                 "reltol": self.options.reltol,
                 "abstolv": list(np.concatenate([self.model.abstol, [1e-9, 1e-9]]) * self.options.abstol_scale),
-                "max_num_steps": 100000,
+                "max_num_steps": 20000,
                 "calc_ic": True,
             }
             F = ca.integrator(f"tire_idas_{n}", "idas", self._dae, 0.0, [float(k) for k in range(1, n + 1)], opts)

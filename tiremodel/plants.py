@@ -71,7 +71,7 @@ class Guard:
     BRAKE_TURN = 7  # wheel turning in direction b: b*Omega
     BRAKE_HOLD = 8  # brake holding: |T| - |T_hold| under a brake demand
     STOP = 9  # stop_when = "stopped": V_x
-    FIRST_STEP = 10  # then one per step of a profile over distance: x_k - x
+    FIRST_STEP = 10  # then one per breakpoint of a profile over distance: x_k - x (IDAS restarts there)
     NAMES = (
         "normal force below threshold",
         "breakaway",
@@ -351,7 +351,7 @@ class _PlantBuilder:
         brake_lock = ca.Function("brake_lock", [X], [self._brake_lock(X)], ["X"], ["X_plus"])
         stored = ca.Function("stored_energy", [X], [self._stored_energy(X)], ["X"], ["E"])
         abstol = np.array([self._abstol(n) for n in self.state_names])
-        steps = tuple(sorted({b for prof in self.distance_profiles.values() for b in prof.steps()}))
+        steps = tuple(sorted({b for prof in self.distance_profiles.values() for b in prof.breaks()}))
         return PlantModel(
             name=type(self).__name__, state_names=self.state_names, channels=self.channels, dae=dae,
             guards=guards, info=info, outputs=outputs, lock_reset=lock_reset, brake_lock=brake_lock,
@@ -393,7 +393,7 @@ class _PlantBuilder:
             g[Guard.BRAKE_HOLD] = ca.if_else(cl["locked"], (-cl["in_T"] - ca.fabs(cl["T_hold"])) / self.torque_scale, one)
             if self.stop_when_stopped:
                 g[Guard.STOP] = cl["V_x"] / v_tol
-        for x_k in sorted({bk for prof in self.distance_profiles.values() for bk in prof.steps()}):
+        for x_k in sorted({bk for prof in self.distance_profiles.values() for bk in prof.breaks()}):
             g.append(x_k - cl["x"])
         expr = ca.vertcat(*g)
         return ca.if_else(cl["frozen"], ca.DM.ones(expr.shape), expr)
