@@ -404,8 +404,6 @@ class HybridSimulator:
             opts = {
                 "transition": self._transition,
                 "max_events": self.options.max_events,
-                "max_event_iter": 100,
-                "event_tol": 1e-12,
                 "reltol": self.options.reltol,
                 "abstolv": list(np.concatenate([self.model.abstol, [1e-9, 1e-9]]) * self.options.abstol_scale),
                 "max_num_steps": 20000,
