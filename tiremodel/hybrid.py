@@ -387,6 +387,11 @@ class HybridSimulator:
         self.nu = 2 * len(model.channels)
         self._transition = _Transition(self.machine, self.nx, self.nu)
         self._integrators: dict[int, ca.Function] = {}
+        # every output and the stored energy stacked in one matrix, evaluated 1024 rows per call
+        ts, Xs, Zs, Us = ca.SX.sym("t"), ca.SX.sym("X", self.nx), ca.SX.sym("Z", 2), ca.SX.sym("U", self.nu)
+        stacked = ca.vertcat(*model.outputs(ts, Xs, Zs, Us), model.stored_energy(Xs))
+        self._output_names = list(model.outputs.name_out()) + ["E_stored"]
+        self._mapped = ca.Function("stacked_outputs", [ts, Xs, Zs, Us], [stacked]).map(_BLOCK)
         tau = ca.SX.sym("tau")
         X = ca.SX.sym("X", self.nx)
         Z = ca.SX.sym("Z", 2)
@@ -590,14 +595,25 @@ class HybridSimulator:
                 n += 1
             xf, zf = self._advance(X, Z, U, pos, h, n)
             calls = self._calls
-            for j in range(n):
-                off = stops[i + j]
-                t_abs = machine.run.t_segment + off
-                if row < last and abs(grid[row] - t_abs) <= 1e-9:
-                    if machine.run.stop is not None and machine.run.stop[0] <= t_abs + 1e-12:
-                        return X, calls, row, True
-                    Xo[:, row], Zo[:, row], Uo[:, row], To[row] = xf[:, j], zf[:, j], U, off
-                    row += 1
+            # the steps of this call that are output rows: those on the grid, before any stop
+            offs = np.asarray(stops[i : i + n])
+            t_abs = machine.run.t_segment + offs
+            k = min(n, last - row)
+            on_grid = np.zeros(n, dtype=bool)
+            if k > 0:
+                on_grid[:k] = np.abs(grid[row : row + k] - t_abs[:k]) <= 1e-9
+                on_grid[:k] &= np.cumprod(on_grid[:k]).astype(bool)
+            stopped = machine.run.stop is not None
+            if stopped:
+                on_grid &= t_abs < machine.run.stop[0] - 1e-12
+            j = np.flatnonzero(on_grid)
+            if j.size:
+                rows = slice(row, row + j.size)
+                Xo[:, rows], Zo[:, rows], To[rows] = xf[:, j], zf[:, j], offs[j]
+                Uo[:, rows] = U[:, None]
+                row += j.size
+            if stopped:
+                return X, calls, row, True
             X, Z = xf[:, -1], zf[:, -1]
             if machine.run.stop is not None:
                 return X, calls, row, True
@@ -654,20 +670,23 @@ class HybridSimulator:
         n = len(t)
         names = self.model.state_names
         sig: dict[str, np.ndarray] = {"t": np.asarray(t, dtype=float)}
-        if n:
-            F = self.model.outputs.map(n)
-            out = F(t=To, X=Xo, Z=Zo, U=Uo)
-            vals = {k: np.asarray(v).ravel() for k, v in out.items()}
-        else:
-            vals = {k: np.zeros(0) for k in self.model.outputs.name_out()}
+        table = np.zeros((len(self._output_names), n))
+        for a in range(0, n, _BLOCK):
+            b = min(n, a + _BLOCK)
+            pad = _BLOCK - (b - a)
+            cols = [np.pad(np.atleast_2d(arr[..., a:b]), [(0, 0), (0, pad)], mode="edge")
+                    for arr in (To, Xo, Zo, Uo)]
+            table[:, a:b] = self._mapped(*cols).full()[:, : b - a]
+        vals = dict(zip(self._output_names, table))
+        stored = vals.pop("E_stored")
         for k, v in vals.items():
             sig[k] = v
         for name in names:
             if name not in ("tire_mode", "brake"):
                 sig[name] = Xo[names.index(name)].copy()
-        sig["mode"] = np.array([public_mode(c) for c in Xo[names.index("tire_mode")]], dtype=int)
+        sig["mode"] = np.sign(np.rint(Xo[names.index("tire_mode")])).astype(int)
         sig["brake"] = np.rint(Xo[names.index("brake")]).astype(int)
-        sig["E_stored"] = np.asarray(self.model.stored_energy.map(n)(Xo)).ravel() if n else np.zeros(0)
+        sig["E_stored"] = stored
         if "V_x" not in names:
             sig["V_x"], sig["Omega"] = vals["V_x"], vals["Omega"]
         columns = list(("t", "x", "V_x", "Omega", "S", "F_x", "F_rr", "N", "mu_s", "mu_k", "mode", "T"))
@@ -686,6 +705,10 @@ class HybridSimulator:
             "wall_time_s": time.perf_counter() - wall,
         }
         return SimulationResult(sig, list(run.events), stats, success, message, diagnostics, tuple(columns))
+
+
+_BLOCK = 1024
+"""Output rows evaluated per call of the mapped output functions."""
 
 
 def _is_sample(t: float, sample_time: float | None) -> bool:
