@@ -169,17 +169,19 @@ class TractionMPC:
         solve_step = ca.rootfinder("implicit_euler_step", "newton", step, {"error_on_fail": False})
         U_roll = ca.MX.sym("U", H)
         x_roll, N_roll, M_roll = ca.MX.sym("x0", nx), ca.MX.sym("N"), ca.MX.sym("M", 2)
-        states, prev = [], x_roll
+        states: list[ca.MX] = []
+        last = x_roll
         for k in range(H):
-            prev = solve_step(prev, prev, U_roll[k], N_roll, M_roll)
-            states.append(prev)
+            last = solve_step(last, last, U_roll[k], N_roll, M_roll)
+            states.append(last)
         self._rollout = ca.Function("rollout", [x_roll, U_roll, N_roll, M_roll], [ca.horzcat(*states)],
                                     ["x0", "U", "N", "M"], ["X"])
         d_bar = defects(wb)
         dynamics = d_bar + ca.mtimes(ca.jacobian(d_bar, wb), w - wb)
         X, U, E = split(w)
-        obj = 0
-        slip, rate = [], []
+        obj = ca.SX(0.0)
+        slip: list[ca.SX] = []
+        rate: list[ca.SX] = []
         for k in range(H):
             v_s = self.model.slip_velocity(X[:, k])
             prev = T_prev if k == 0 else U[k - 1]

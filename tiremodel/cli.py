@@ -107,7 +107,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
     if report:
         report.mkdir(parents=True, exist_ok=True)
     worst = EXIT_OK
-    rows = []
+    rows: list[dict[str, Any]] = []
     for file in files:
         try:
             scn = load_scenario(file)

@@ -22,7 +22,15 @@ __all__ = [
 
 
 class TireModelError(Exception):
-    """Base class of every error raised on purpose by the toolkit."""
+    """Base class of every error raised on purpose by the toolkit.
+
+    Attributes
+    ----------
+    partial_result : SimulationResult or None
+        For an error raised during a run, what was computed up to it.
+    """
+
+    partial_result: Any = None
 
 
 class ParameterError(TireModelError, ValueError):

@@ -26,6 +26,7 @@ import math
 import time
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
+from typing import Any
 
 import casadi as ca
 import numpy as np
@@ -406,7 +407,7 @@ class HybridSimulator:
         """The IDAS integrator over ``n`` output steps (built on first use, then reused)."""
         F = self._integrators.get(n)
         if F is None:
-            opts = {
+            opts: dict[str, Any] = {
                 "transition": self._transition,
                 "max_events": self.options.max_events,
                 "reltol": self.options.reltol,
@@ -564,7 +565,7 @@ class HybridSimulator:
             err.partial_result = self._result(grid[:row], Xo[:, :row], Zo[:, :row], Uo[:, :row], To[:row],
                                               run, calls, wall, False, str(err))
             raise
-        if stopped_at is not None:
+        if stopped_at is not None and run.stop is not None:
             t_stop, X_stop = run.stop
             U = Uo[:, max(row - 1, 0)]
             i = min(row, n_rows - 1)

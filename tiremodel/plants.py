@@ -207,6 +207,10 @@ class _PlantBuilder:
     """Shared construction of the quarter car and the test rig."""
 
     rig = False
+    force_scale: float
+    """Scale of Z[0], the road force [N per unit]."""
+    torque_scale: float
+    """Scale of Z[1], the axle torque [N*m per unit]."""
 
     def __init__(
         self,

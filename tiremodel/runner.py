@@ -35,10 +35,12 @@ def quiet_casadi() -> Iterator[None]:
 def build_simulator(scn: Scenario) -> HybridSimulator:
     """The hybrid simulator of a scenario's tire in its plant."""
     tire = Tire(scn.tire)
+    plant: QuarterCar | TestRig
     if scn.is_rig:
         plant = TestRig(tire, distance_profiles=scn.distance_profiles)
     else:
-        assert scn.vehicle is not None
+        if scn.vehicle is None:  # pragma: no cover - parse_scenario guarantees one of the two
+            raise ValueError("a scenario needs a [vehicle] or a [rig]")
         plant = QuarterCar(tire, scn.vehicle, distance_profiles=scn.distance_profiles,
                            stop_when_stopped=scn.stop_when_stopped)
     return HybridSimulator(plant.build(), scn.tire, SolverOptions(reltol=scn.reltol))

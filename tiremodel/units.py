@@ -36,7 +36,7 @@ import functools
 import math
 import numbers
 import re
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from typing import Any
 
 import numpy as np
@@ -66,7 +66,7 @@ def _shape(unit: pint.Unit) -> tuple[Any, float] | None:
     except Exception:  # an overflowing power such as km**9999999
         return None
     powers = dict(ureg.Quantity(1.0, root).unit_items())
-    return unit.dimensionality, float(powers.get(_ANGLE, 0))
+    return unit.dimensionality, float(powers.get(_ANGLE, 0).real)
 
 
 class Kind(enum.Enum):
@@ -242,6 +242,7 @@ def to_si(value: Any, kind: Kind, name: str) -> float:
 
 def _elements(value: Any, kind: Kind) -> tuple[float, ...]:
     """Convert a vector value to SI; a rejected element names its index."""
+    convert: Callable[[Any], float]
     if isinstance(value, Mapping):
         extra = sorted(set(map(str, value)) - {"value", "unit"})
         if extra or "value" not in value:
@@ -256,7 +257,7 @@ def _elements(value: Any, kind: Kind) -> tuple[float, ...]:
             raise _Rejected('is not a list of numbers such as "[0, 0.5, 1] rad/s"')
         body, unit = match["body"].strip(), match["unit"]
         items = [item.strip() for item in body.split(",")] if body else []
-        convert = _number_text if unit else functools.partial(_scalar, kind=kind)
+        convert = _number_text if unit else functools.partial(_scalar, kind=kind)  # type: ignore[assignment]
     else:
         items, unit, convert = value, "", functools.partial(_scalar, kind=kind)
     if isinstance(items, np.ndarray) and items.ndim == 1:
