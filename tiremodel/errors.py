@@ -50,7 +50,10 @@ class ParameterError(TireModelError, ValueError):
         self.name = name
         self.value = value
         self.rule = rule
-        super().__init__(f"{name} = {value!r}: {rule}")
+        super().__init__(f"{name} = {spell(value)}: {rule}")
+
+    def __reduce__(self) -> tuple[Any, ...]:
+        return (type(self), (self.name, self.value, self.rule))
 
 
 class ScenarioError(TireModelError, ValueError):
@@ -73,6 +76,9 @@ class ScenarioError(TireModelError, ValueError):
         prefix = f"{file}: " if file else ""
         super().__init__(prefix + message)
 
+    def __reduce__(self) -> tuple[Any, ...]:
+        return (type(self), (self.reason, self.file, self.key))
+
 
 class ExtrapolationError(TireModelError):
     """The kinetic-friction table was left under ``friction_extrapolation_type = Error``.
@@ -93,9 +99,12 @@ class ExtrapolationError(TireModelError):
         self.table_range = table_range
         lo, hi = table_range
         super().__init__(
-            f"t = {time:.6g} s: slip {slip:.6g} is outside the kinetic friction table "
-            f"range [{lo:.6g}, {hi:.6g}] (friction_extrapolation_type = Error)"
+            f"t = {time:.6g} s: slip {slip:.6g} reached the end of the kinetic friction table "
+            f"range [{lo:.6g}, {hi:.6g}] and would leave it (tire.friction_extrapolation_type = Error)"
         )
+
+    def __reduce__(self) -> tuple[Any, ...]:
+        return (type(self), (self.time, self.slip, self.table_range))
 
 
 class InconsistentStateError(TireModelError, ValueError):
@@ -124,3 +133,13 @@ class SolverError(TireModelError, RuntimeError):
         self.time = time
         self.status = status
         super().__init__(message)
+
+    def __reduce__(self) -> tuple[Any, ...]:
+        return (type(self), (str(self), self.time, self.status))
+
+
+def spell(value: Any) -> str:
+    """A value as the user wrote it in TOML (true/false for booleans)."""
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    return repr(value)

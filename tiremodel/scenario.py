@@ -20,7 +20,7 @@ if sys.version_info >= (3, 11):
 else:  # pragma: no cover
     import tomli as tomllib
 
-from .errors import ParameterError, ScenarioError
+from .errors import ParameterError, ScenarioError, spell
 from .hybrid import InitialState
 from .options import FrictionModel
 from .parameters import IgnoredParameterWarning, TireParameters
@@ -274,7 +274,7 @@ def parse_scenario(data: Mapping[str, Any], file: str = "<scenario>") -> Scenari
         try:
             tire = TireParameters.from_mapping(tire_raw)
         except ParameterError as exc:
-            raise rd.fail(f"tire.{exc.name}", f"{exc.value!r}: {exc.rule}") from None
+            raise rd.fail(f"tire.{exc.name}", f"{spell(exc.value)}: {exc.rule}") from None
     for w in caught:
         if issubclass(w.category, IgnoredParameterWarning):
             notes.append(f"{file}: tire.{w.message}")
@@ -314,7 +314,7 @@ def parse_scenario(data: Mapping[str, Any], file: str = "<scenario>") -> Scenari
                 grade=rd.quantity("vehicle", "grade", Kind.DIMENSIONLESS, 0.0),
             )
         except ParameterError as exc:
-            raise rd.fail(f"vehicle.{exc.name}", f"{exc.value!r}: {exc.rule}") from None
+            raise rd.fail(f"vehicle.{exc.name}", f"{spell(exc.value)}: {exc.rule}") from None
         nf = data["vehicle"].get("normal_force", "auto")
         if isinstance(nf, str) and nf.strip().lower() == "auto":
             inputs["N"] = Profile.constant(vehicle.default_normal_force)
