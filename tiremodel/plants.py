@@ -405,6 +405,29 @@ class _PlantBuilder:
     def _can_lock(self) -> bool:
         return True
 
+    def _tread(self, eq: dict[str, ca.SX]) -> tuple[ca.SX, ca.SX]:
+        """Carcass deformation rate du/dt [m/s] and tread ring speed Omega_t [rad/s] (section 3).
+
+        Sets ``d_u`` and ``d_Omega_t`` in ``eq`` where they are states.
+        """
+        p = self.tire.params
+        r, k, c = p.tire_radius, p.k_longitudinal, p.C_longitudinal
+        W, F_x, F_c = eq["Omega"], eq["F_x"], eq["F_c"]
+        if not self.compliance:
+            du, W_t = ca.SX(0.0), W
+        elif not self.inertia:  # massless tread: F_c = F_x = k*u + c*du/dt
+            du = (F_x - k * eq["u"]) / c
+            eq["d_u"] = du
+            W_t = W - du / r
+        else:
+            W_t = eq["Omega_t"]
+            du = r * (W - W_t)
+            eq["d_u"] = du
+            eq["d_Omega_t"] = r * (F_c - F_x) / p.I_tire
+        eq["Omega_t"] = W_t
+        eq["du"] = du
+        return du, W_t
+
     def _abstol(self, name: str) -> float:
         p = self.tire.params
         return {
@@ -510,20 +533,7 @@ class QuarterCar(_PlantBuilder):
         eq["d_x"] = V
         eq["d_V_x"] = (F_x - eq["resist"]) / m
         eq["d_Omega"] = ca.if_else(eq["locked"], 0.0, (T_ax - r * F_c) / J)
-        if not self.compliance:
-            du = ca.SX(0.0)
-            W_t = W
-        elif not self.inertia:
-            du = (F_x - k * eq["u"]) / c
-            eq["d_u"] = du
-            W_t = W - du / r
-        else:
-            W_t = eq["Omega_t"]
-            du = r * (W - W_t)
-            eq["d_u"] = du
-            eq["d_Omega_t"] = r * (F_c - F_x) / p.I_tire
-        eq["Omega_t"] = W_t
-        eq["du"] = du
+        du, W_t = self._tread(eq)
         eq["dv_s"] = r * eq["d_Omega_t" if self.inertia else "d_Omega"] - eq["d_V_x"]
         S, v_s = self.tire.slip(V, W_t)
         eq["S"], eq["v_s"] = S, v_s
@@ -624,18 +634,7 @@ class TestRig(_PlantBuilder):
         V, W = eq["V_x"], eq["Omega"]
         F_x, F_c = eq["F_x"], eq["F_c"]
         eq["d_x"] = V
-        if not self.compliance:
-            du, W_t = ca.SX(0.0), W
-        elif not self.inertia:
-            du = (F_x - k * eq["u"]) / c
-            eq["d_u"] = du
-            W_t = W - du / r
-        else:
-            W_t = eq["Omega_t"]
-            du = r * (W - W_t)
-            eq["d_u"] = du
-            eq["d_Omega_t"] = r * (F_c - F_x) / p.I_tire
-        eq["Omega_t"] = W_t
+        du, W_t = self._tread(eq)
         eq["dv_s"] = r * (eq["d_Omega_t"] if self.inertia else eq["slope_Omega"]) - eq["slope_V_x"]
         S, v_s = self.tire.slip(V, W_t)
         eq["S"], eq["v_s"] = S, v_s
