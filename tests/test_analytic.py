@@ -38,11 +38,7 @@ from tiremodel import (
 
 pytestmark = pytest.mark.filterwarnings("ignore:Event support is experimental")
 
-M, J, R = 400.0, 1.2, 0.3
-N = M * GRAVITY  # 3922.66 N
-V_TOL = 0.01  # v_traction_threshold default [m/s]
-VEHICLE = VehicleParameters(mass=M, wheel_inertia=J)
-TRACTION = "Tire is initially in traction"
+from quarter_car import M, J, N, R, TRACTION, V_TOL, VEHICLE  # noqa: E402  (the shared quarter car)
 SLIPPING = "Tire is initially slipping"
 REL = 1e-6
 ALG = 1e-7

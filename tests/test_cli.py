@@ -58,6 +58,8 @@ def dump_toml(data: dict[str, Any]) -> str:
 
 
 # A quarter car rolling at 10 m/s, in traction, with a gentle drive torque; 0.2 s, 21 rows.
+from scenario_data import merged  # noqa: E402
+
 BASE: dict[str, Any] = {
     "name": "base",
     "tire": {"tire_radius": "0.3 m", "static_friction_coefficient": 0.9, "kinetic_friction_coefficient": 0.7,
@@ -69,20 +71,9 @@ BASE: dict[str, Any] = {
 }
 
 
-def scenario(**sections: dict[str, Any]) -> dict[str, Any]:
+def scenario(**sections: Any) -> dict[str, Any]:
     """BASE with keys merged into its sections (None deletes a key)."""
-    data = copy.deepcopy(BASE)
-    for name, keys in sections.items():
-        if not isinstance(keys, dict):
-            data[name] = keys
-            continue
-        sec = data.setdefault(name, {})
-        for key, value in keys.items():
-            if value is None:
-                sec.pop(key, None)
-            else:
-                sec[key] = value
-    return data
+    return merged(BASE, **sections)
 
 
 def write(tmp_path: Path, name: str, data: dict[str, Any] | str) -> Path:

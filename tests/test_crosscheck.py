@@ -42,9 +42,7 @@ from tiremodel import (
 
 pytestmark = pytest.mark.filterwarnings("ignore:Event support is experimental")
 
-M, J, R = 400.0, 1.2, 0.3
-N = M * GRAVITY
-V_TOL = 0.01
+from quarter_car import M, J, N, R, V_TOL  # noqa: E402  (the shared quarter car)
 RHO = 1.2
 MU_S, MU_K = 0.9, 0.7  # the defaults
 TABLE_SLIP = (0.0, 0.02, 0.06, 0.15, 0.6, 1.0)

@@ -40,11 +40,7 @@ from tiremodel import (
 
 pytestmark = pytest.mark.filterwarnings("ignore:Event support is experimental")
 
-M, J, R = 400.0, 1.2, 0.3
-N = M * GRAVITY
-V_TOL = 0.01
-VEHICLE = VehicleParameters(mass=M, wheel_inertia=J)
-TRACTION = "Tire is initially in traction"
+from quarter_car import M, J, N, R, TRACTION, V_TOL, VEHICLE  # noqa: E402  (the shared quarter car)
 TABLE = "Table lookup kinetic friction coefficient"
 SIGNAL = "Physical signal friction coefficients"
 SAE = "Pressure and velocity dependent (SAE J2452)"

@@ -29,6 +29,8 @@ from tiremodel.scenario import parse_scenario, with_override
 PSI = 6894.757293168361  # Pa
 FILE = "f.toml"
 
+from scenario_data import merged  # noqa: E402
+
 BASE: dict[str, Any] = {
     "tire": {"tire_radius": "0.3 m"},
     "vehicle": {"mass": "400 kg", "wheel_inertia": "1.2 kg*m^2"},
@@ -37,17 +39,9 @@ BASE: dict[str, Any] = {
 }
 
 
-def scenario(**sections: dict[str, Any]) -> dict[str, Any]:
+def scenario(**sections: Any) -> dict[str, Any]:
     """BASE with the given sections' keys merged in (a value of None deletes the key)."""
-    data = copy.deepcopy(BASE)
-    for name, keys in sections.items():
-        sec = data.setdefault(name, {})
-        for key, value in keys.items():
-            if value is None:
-                sec.pop(key, None)
-            else:
-                sec[key] = value
-    return data
+    return merged(BASE, **sections)
 
 
 def parse(**sections: dict[str, Any]):
