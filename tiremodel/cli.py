@@ -34,11 +34,20 @@ def _controller_summary_path(out: Path) -> Path:
     return out.with_name(out.stem + ".controller.json")
 
 
-def run_scenario(scn: Scenario) -> tuple[SimulationResult, dict[str, Any] | None]:
-    """Simulate a scenario, open loop or with its controller; return the result and the controller summary."""
+def run_scenario(scn: Scenario, *, optimize: bool = False) -> tuple[SimulationResult, dict[str, Any] | None]:
+    """Simulate a scenario, open loop or with its controller; return the result and the controller summary.
+
+    With ``optimize`` and an ``[optimal_control]`` section, solve the optimal
+    control problem instead and return its trajectory and summary.
+    """
     for note in scn.warnings:
         print(f"warning: {note}", file=sys.stderr)
     parse_expectations(scn.expect, scn.file)
+    if optimize and scn.optimal_control:
+        from mpc.braking import solve_scenario
+
+        solution = solve_scenario(scn)
+        return solution.result(), dict(solution.summary, type="optimal_control")
     if scn.controller_type == "none":
         from .runner import simulate
 
@@ -111,7 +120,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
     for file in files:
         try:
             scn = load_scenario(file)
-            result, summary = run_scenario(scn)
+            result, summary = run_scenario(scn, optimize=True)
         except TireModelError as err:
             code = EXIT_SOLVER if isinstance(err, SolverError) else EXIT_BAD_INPUT
             msg = str(err) if str(err).startswith(str(file)) else f"{file}: {err}"
@@ -133,7 +142,8 @@ def _cmd_run(args: argparse.Namespace) -> int:
             result.write_csv(report / f"{stem}.csv")
             result.write_events_csv(report / f"{stem}.events.csv")
             if summary is not None:
-                (report / f"{stem}.controller.json").write_text(json.dumps(summary, indent=2) + "\n")
+                kind = "summary" if summary.get("type") == "optimal_control" else "controller"
+                (report / f"{stem}.{kind}.json").write_text(json.dumps(summary, indent=2, default=str) + "\n")
     if report:
         (report / "report.json").write_text(json.dumps(rows, indent=2, default=str) + "\n")
     n_pass = sum(r["status"] == "pass" for r in rows)
