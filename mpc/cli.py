@@ -39,9 +39,10 @@ from typing import Any
 
 import numpy as np
 
-from tiremodel import GRAVITY
-from tiremodel.errors import ScenarioError, SolverError, TireModelError
+from tiremodel import GRAVITY, FrictionModel
+from tiremodel.errors import ParameterError, ScenarioError, SolverError, TireModelError
 from tiremodel.scenario import Scenario, load_scenario, parse_scenario, with_override
+from tiremodel.units import Kind, to_si
 
 from .braking import BrakingProblem, BrakingSolution
 
@@ -210,9 +211,34 @@ def _case_name(grid: list[Axis], idx: tuple[int, ...]) -> str:
     return " ".join(f"{key}={value}" for key, value in _settings(grid, idx))
 
 
+STATIC, KINETIC = "tire.static_friction_coefficient", "tire.kinetic_friction_coefficient"
+
+
+def follows_static(scn: Scenario, grid: list[Axis]) -> float | None:
+    """The ratio mu_k/mu_s the kinetic coefficient keeps when a study sweeps only the static one.
+
+    A road's friction level scales both coefficients: when the grid sets
+    ``tire.static_friction_coefficient`` and not the kinetic one (fixed
+    friction model), the kinetic coefficient follows at the scenario's ratio.
+    None when the rule does not apply.
+    """
+    keys = {key for keys, _ in grid for key in keys}
+    if STATIC not in keys or KINETIC in keys or scn.tire.friction_model is not FrictionModel.FIXED:
+        return None
+    return scn.tire.kinetic_friction_coefficient / scn.tire.static_friction_coefficient
+
+
 def _problem(scn: Scenario, grid: list[Axis], idx: tuple[int, ...]) -> BrakingProblem:
     data: dict[str, Any] = scn.data
-    for key, value in _settings(grid, idx):
+    settings = _settings(grid, idx)
+    ratio = follows_static(scn, grid)
+    if ratio is not None:
+        static = dict(settings)[STATIC]
+        try:
+            settings.append((KINETIC, ratio * to_si(static, Kind.DIMENSIONLESS, STATIC)))
+        except ParameterError as exc:
+            raise ScenarioError(f"--grid {STATIC}: {static!r} {exc.rule}", scn.file, STATIC) from None
+    for key, value in settings:
         data = with_override(data, key, value, scn.file)
     try:
         return BrakingProblem(parse_scenario(data, scn.file))
@@ -220,8 +246,7 @@ def _problem(scn: Scenario, grid: list[Axis], idx: tuple[int, ...]) -> BrakingPr
         hint = ""
         coefficients = ("tire.static_friction_coefficient", "tire.kinetic_friction_coefficient")
         if err.key in coefficients and "kinetic" in str(err):
-            hint = ("; a study leaves the kinetic coefficient as it is: give the scenario a "
-                    "tire.kinetic_friction_coefficient below every swept static one, or step both on one axis, "
+            hint = ("; step both on one axis with mu_k < mu_s in every step, "
                     "--grid tire.static_friction_coefficient:tire.kinetic_friction_coefficient=0.3:0.2,0.9:0.7")
         raise ScenarioError(f"grid case {_case_name(grid, idx)}: {err.reason}{hint}", scn.file, err.key) from None
 
@@ -384,6 +409,10 @@ def _cmd_study(args: argparse.Namespace) -> int:
     scn = load_scenario(args.file)
     _warn(scn)
     grid = parse_grid(args.grid, scn.file)
+    ratio = follows_static(scn, grid)
+    if ratio is not None:
+        print(f"note: {KINETIC} follows {STATIC} at the scenario's ratio mu_k/mu_s = {ratio:.4g} "
+              f"(put {KINETIC} on the grid to sweep it yourself)", file=sys.stderr)
     rows, wall = run_study(scn, grid)
     write_table(rows, args.out)
     if args.plot:

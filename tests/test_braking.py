@@ -214,11 +214,12 @@ def test_a_2x2_study_writes_its_table_and_plot(tmp_path, capsys):
         mu_s, v0 = float(r["mu_s"]), float(r["v0_m_s"])
         assert float(r["ideal_distance_m"]) == pytest.approx(v0**2 / (2 * mu_s * GRAVITY))
         assert -BELOW <= relative(float(r["stopping_distance_m"]), float(r["ideal_distance_m"])) <= ABOVE
-        assert float(r["mu_k"]) == 0.07
+        assert float(r["mu_k"]) == pytest.approx(mu_s * 0.7 / 0.9)  # follows mu_s at the file's ratio
     assert sorted(r["warm_start"] for r in rows) == ["from the previous case"] * 3 + ["initial guess"]
     assert fig.stat().st_size > 10_000
     captured = capsys.readouterr()
     assert "4 cases" in captured.out and "4/4" in captured.err
+    assert "follows tire.static_friction_coefficient" in captured.err
 
 
 def test_an_axis_can_step_two_keys_together():
@@ -231,7 +232,8 @@ def test_an_axis_can_step_two_keys_together():
 @pytest.mark.parametrize(
     ("grid", "named"),
     [
-        (["tire.static_friction_coefficient=0.5,0.9"], "tire.static_friction_coefficient"),  # 0.5 < mu_k 0.7
+        (["tire.static_friction_coefficient:tire.kinetic_friction_coefficient=0.5:0.6,0.9:0.7"],
+         "tire.static_friction_coefficient"),  # mu_s 0.5 < mu_k 0.6
         (["tire.static_friction_coefficient:tire.kinetic_friction_coefficient=0.5"], "tire.static_friction_coefficient"),
         (["tire.nope=1"], "tire.nope"),
         (["initial.speed=fast"], "initial.speed"),
@@ -252,8 +254,8 @@ def test_bad_grid_keys_and_values_exit_2_before_any_solve(tmp_path, capsys, grid
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and named in err[0], err
     assert not table.exists()
-    if grid[0].startswith("tire.static_friction_coefficient=0.5"):
-        assert "kinetic" in err[0] and "one axis" in err[0]
+    if grid[0].endswith("0.5:0.6,0.9:0.7"):
+        assert "kinetic" in err[0]
 
 
 def test_serpentine_visits_every_case_stepping_one_value_at_a_time():
