@@ -34,6 +34,7 @@ CONTROLLER_KEYS: dict[str, dict[str, Kind | type]] = {
         "weight_rate": Kind.DIMENSIONLESS, "weight_slip": Kind.DIMENSIONLESS,
         "traction_margin": Kind.DIMENSIONLESS, "torque_rate_limit": Kind.TORQUE_RATE,
         "smoothing_rise": Kind.VELOCITY, "smoothing_decay": Kind.VELOCITY, "qp_solver": str, "iterations": int,
+        "max_solve_time": Kind.TIME,
     },
     "pi": {
         "type": str, "sample_time": Kind.TIME, "crossover": Kind.FREQUENCY, "target_slip": Kind.VELOCITY,
@@ -92,6 +93,7 @@ def build_controller(scn: Scenario) -> tuple[Callable[..., float], float, str]:
                 weight_slip=cfg.get("weight_slip", 1.0), traction_margin=cfg.get("traction_margin", 0.99),
                 torque_rate_limit=cfg.get("torque_rate_limit"), widths=widths,
                 qp_solver=cfg.get("qp_solver", "qrqp"), iterations=cfg.get("iterations", 1),
+                max_solve_time=cfg.get("max_solve_time"),
             )
             ctl = TractionMPC(tire, scn.vehicle, config)
             return ctl, sample_time, f"MPC: horizon {config.horizon}, sample {sample_time * 1e3:g} ms, " \
@@ -131,15 +133,20 @@ def summarize(ctype: str, controller: Any) -> dict[str, Any]:
     }
 
 
-def simulate_closed_loop(scn: Scenario) -> tuple[SimulationResult, dict[str, Any]]:
+def simulate_closed_loop(scn: Scenario) -> tuple[SimulationResult, dict[str, Any] | None]:
     """Run the scenario's controller against the hybrid IDAS plant.
 
     Returns
     -------
     result : SimulationResult
-    summary : dict
-        ``{"type", "steps", "failures", "solve_time_ms": {...}, "iterations": {...}, ...}``.
+    summary : dict or None
+        ``{"type", "steps", "failures", "solve_time_ms": {...}, "iterations": {...}, ...}``;
+        None for ``type = "none"`` (the open-loop simulation).
     """
+    if scn.controller_type == "none":
+        from tiremodel.runner import simulate
+
+        return simulate(scn), None
     controller, sample_time, design = build_controller(scn)
     demand = scn.inputs["T"]
 

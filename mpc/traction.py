@@ -70,6 +70,11 @@ class MPCConfig:
         CasADi conic plugin (``"qrqp"``, ``"osqp"`` ...).
     iterations : int
         Real-time iterations (QP solves) per sample.
+    max_solve_time : float or None
+        [s]. A solve that takes longer counts as a failure: its answer would
+        come too late on a real controller, so the shifted previous plan is
+        applied instead. None: no budget (the default, since simulations on a
+        shared machine are not real time).
     """
 
     horizon: int = 20
@@ -82,6 +87,7 @@ class MPCConfig:
     widths: SmoothingWidths = field(default_factory=SmoothingWidths)
     qp_solver: str = "qrqp"
     iterations: int = 1
+    max_solve_time: float | None = None
 
     def __post_init__(self) -> None:
         if not (isinstance(self.horizon, int) and 1 <= self.horizon <= 500):
@@ -96,6 +102,8 @@ class MPCConfig:
             raise ParameterError("traction_margin", self.traction_margin, "must be in (0, 1]")
         if self.torque_rate_limit is not None and not self.torque_rate_limit > 0:
             raise ParameterError("torque_rate_limit", self.torque_rate_limit, "must be > 0 [N*m/s]")
+        if self.max_solve_time is not None and not self.max_solve_time > 0:
+            raise ParameterError("max_solve_time", self.max_solve_time, "must be > 0 [s]")
         if not (isinstance(self.iterations, int) and 1 <= self.iterations <= 50):
             raise ParameterError("iterations", self.iterations, "must be a whole number from 1 to 50")
 
@@ -262,9 +270,47 @@ class TractionMPC:
             fixed and table friction models).
         """
         cfg = self.config
-        H = cfg.horizon
+        n_x = self._n[0]
+        start = time.perf_counter()
+        measured = np.array([t, V_x, Omega, demand, N, *M], dtype=float)
+        lo, hi = (min(0.0, demand), max(0.0, demand)) if np.isfinite(demand) else (0.0, 0.0)
+        w: np.ndarray | None = None
+        iterations, status = 0, "success"
+        if not np.all(np.isfinite(measured)):
+            status = "non-finite measurement"
+        else:
+            lo, hi = self.torque_bounds(V_x, demand, N, M)
+            try:
+                w, iterations, status = self._solve(V_x, Omega, demand, N, M, lo, hi)
+            except RuntimeError as exc:  # CasADi refuses the problem (ill-posed bounds, a NaN inside)
+                text = str(exc).strip().splitlines()
+                status = f"exception: {text[-1] if text else type(exc).__name__}"
+        elapsed = (time.perf_counter() - start) * 1e3
+        if w is not None and cfg.max_solve_time is not None and elapsed > cfg.max_solve_time * 1e3:
+            w, status = None, f"slow: {elapsed:.3g} ms > max_solve_time"
+        ok = w is not None
+        if w is not None:
+            torque = float(w[n_x])
+        else:
+            shifted = self._guess(np.array([V_x, Omega]), lo, hi) if self._w is not None else None
+            torque = float(shifted[n_x]) if shifted is not None else min(max(0.0, lo), hi)
+            self.failures.append((t, status, (V_x, Omega)))
+            self._w, self._lam_x, self._lam_a = shifted, None, None
+        torque = float(min(max(torque, lo), hi)) if np.isfinite(torque) else min(max(0.0, lo), hi)
+        self._T_prev = torque
+        self.records.append(SolveRecord(t, elapsed, iterations, status, ok, torque))
+        return torque
+
+    def _solve(self, V_x: float, Omega: float, demand: float, N: float, M: tuple[float, float],
+               lo: float, hi: float) -> tuple[np.ndarray | None, int, str]:
+        """Real-time iterations from the shifted previous plan; the solution, QP iterations, status.
+
+        A QP that fails from the warm start is tried once more from a cold one
+        (no multipliers): qrqp can stall on degenerate active sets that a
+        fresh start avoids.
+        """
+        cfg = self.config
         n_x, n_u, n_e = self._n
-        lo, hi = self.torque_bounds(V_x, demand, N, M)
         x0 = np.array([V_x, Omega], dtype=float)
         mu_s = float(self.tire.friction_coefficients(0.0, list(M))[0])
         T_ref = max(mu_s * max(N, self.tire.params.F_vertical_threshold) * self.tire.params.tire_radius, 1.0)
@@ -274,38 +320,32 @@ class TractionMPC:
         rate = cfg.torque_rate_limit * cfg.sample_time if cfg.torque_rate_limit else np.inf
         lbg = np.concatenate([np.zeros(ng_d), np.full(ng_s, -np.inf), np.full(ng_r, -rate)])
         ubg = np.concatenate([np.zeros(ng_d), np.full(ng_s, self.v_band), np.full(ng_r, rate)])
-        start = time.perf_counter()
+        # the rate limit runs from the last torque as the new bounds allow it: a demand that
+        # drops faster than the limit (the driver lifting off) is followed at once
+        T_prev = min(max(self._T_prev, lo), hi)
         w = self._guess(x0, lo, hi)
         X_roll = np.asarray(self._rollout(x0, w[n_x : n_x + n_u], N, list(M)))
         if np.all(np.isfinite(X_roll)):
             w[:n_x] = X_roll.T.ravel()
-        iterations, ok, status = 0, True, "success"
-        lam_x, lam_a = self._lam_x, self._lam_a
+        iterations = 0
+        lam_x, lam_g = self._lam_x, self._lam_a
         for _ in range(cfg.iterations):
-            p = np.concatenate([x0, [demand, N], M, [self._T_prev, T_ref], w])
-            args: dict[str, Any] = {"x0": w, "p": p, "lbx": lbx, "ubx": ubx, "lbg": lbg, "ubg": ubg}
-            if lam_x is not None:
-                args.update(lam_x0=lam_x, lam_g0=lam_a)
-            sol = self._qp(**args)
-            stats = self._qp.stats()
-            iterations += int(stats.get("iter_count", 0))
-            w_new = np.asarray(sol["x"]).ravel()
-            if not stats.get("success", False) or not np.all(np.isfinite(w_new)):
-                ok, status = False, str(stats.get("return_status", "failed"))
-                break
+            p = np.concatenate([x0, [demand, N], M, [T_prev, T_ref], w])
+            for warm in (True, False) if lam_x is not None else (False,):
+                args: dict[str, Any] = {"x0": w, "p": p, "lbx": lbx, "ubx": ubx, "lbg": lbg, "ubg": ubg}
+                if warm:
+                    args.update(lam_x0=lam_x, lam_g0=lam_g)
+                sol = self._qp(**args)
+                stats = self._qp.stats()
+                iterations += int(stats.get("iter_count", 0))
+                w_new = np.asarray(sol["x"]).ravel()
+                finite = bool(np.all(np.isfinite(w_new)))
+                if stats.get("success", False) and finite:
+                    break
+            else:
+                status = str(stats.get("return_status", "failed")) if finite else "non-finite solution"
+                return None, iterations, status
             w = w_new
-            lam_x, lam_a = np.asarray(sol["lam_x"]).ravel(), np.asarray(sol["lam_g"]).ravel()
-        elapsed = (time.perf_counter() - start) * 1e3
-        if ok:
-            self._w, self._lam_x, self._lam_a = w, lam_x, lam_a
-            torque = float(w[n_x])
-        else:
-            fallback = self._guess(x0, lo, hi)[n_x] if self._w is not None else min(max(0.0, lo), hi)
-            torque = float(fallback)
-            self.failures.append((t, status, (V_x, Omega)))
-            self._w = None if self._w is None else self._guess(x0, lo, hi)
-            self._lam_x = self._lam_a = None
-        torque = float(min(max(torque, lo), hi))
-        self._T_prev = torque
-        self.records.append(SolveRecord(t, elapsed, iterations, status, ok, torque))
-        return torque
+            lam_x, lam_g = np.asarray(sol["lam_x"]).ravel(), np.asarray(sol["lam_g"]).ravel()
+        self._w, self._lam_x, self._lam_a = w, lam_x, lam_g
+        return w, iterations, "success"

@@ -558,9 +558,6 @@ def test_failure_falls_back_to_the_shifted_previous_plan(snow_mpc, monkeypatch, 
     assert len(ctl.failures) == 4 and summarize("mpc", ctl)["failures"] == 4
 
 
-@pytest.mark.xfail(strict=True, reason="bug: TractionMPC.__call__ does not catch an exception from the QP "
-                                       "solver (casadi raises on NaN bounds), so a non-finite measurement or "
-                                       "a solver error propagates instead of falling back and being counted")
 @pytest.mark.parametrize("how", ["nan-V_x", "nan-Omega", "inf-V_x", "solver-raises"])
 def test_failure_that_raises_still_falls_back(snow_mpc, monkeypatch, how):
     ctl = snow_mpc
@@ -579,8 +576,6 @@ def test_failure_that_raises_still_falls_back(snow_mpc, monkeypatch, how):
     assert len(ctl.failures) == 1 and ctl.failures[0][0] == 0.5
 
 
-@pytest.mark.xfail(strict=True, reason="bug: a solve rejected for a non-finite solution is logged with the "
-                                       "solver's own status ('success'), so failure_log says a failure succeeded")
 def test_non_finite_solution_is_not_logged_as_success(snow_mpc, monkeypatch):
     ctl = snow_mpc
     ctl.reset()
@@ -591,10 +586,6 @@ def test_non_finite_solution_is_not_logged_as_success(snow_mpc, monkeypatch):
     assert ctl.records[-1].status.lower() != "success"
 
 
-@pytest.mark.xfail(strict=True, reason="bug: with torque_rate_limit, a demand that falls faster than the rate "
-                                       "limit makes the QP infeasible (U_0 <= demand and U_0 >= T_prev - rate*dt); "
-                                       "the step is counted as a solver failure although the demand bound "
-                                       "must simply win")
 def test_rate_limit_yields_to_a_falling_demand_without_failure():
     ctl = TractionMPC(snow_tire(), VEHICLE, MPCConfig(torque_rate_limit=5000.0))
     V = 5.0
@@ -608,7 +599,7 @@ def test_rate_limit_yields_to_a_falling_demand_without_failure():
 
 @pytest.mark.parametrize("demand", [300.0, -300.0])
 def test_rate_limit_is_respected_when_the_bounds_allow(demand):
-    rate = 4700.0  # 47 N*m per sample: the ramp reaches 300 N*m off the sample grid of the rate limit
+    rate = 4700.0  # 47 N*m per sample: 300 N*m is not a multiple of it (the test below takes one that is)
     ctl = TractionMPC(snow_tire(), VEHICLE, MPCConfig(torque_rate_limit=rate))
     V, prev = 5.0, 0.0
     for k in range(12):
@@ -620,13 +611,9 @@ def test_rate_limit_is_respected_when_the_bounds_allow(demand):
     assert not ctl.failures, ctl.failures
 
 
-@pytest.mark.xfail(strict=True, reason="bug: when the rate-limited ramp lands exactly on the demand "
-                                       "(T_prev + rate*dt == demand) the bound on U_0 and the rate constraint "
-                                       "are active together; qrqp returns 'Failed to calculate search "
-                                       "direction' on this feasible QP and the step is counted as a failure")
 @pytest.mark.parametrize("demand", [300.0, -300.0])
 def test_rate_limit_ramp_onto_the_demand_solves(demand):
-    ctl = TractionMPC(snow_tire(), VEHICLE, MPCConfig(torque_rate_limit=5000.0))  # 50 N*m per sample
+    ctl = TractionMPC(snow_tire(), VEHICLE, MPCConfig(torque_rate_limit=5000.0))  # 50 N*m per sample, 300 = 6*50
     V = 5.0
     for k in range(10):
         T = ctl(0.01 * k, V_x=V, Omega=V / R, demand=demand, N=N)
@@ -779,9 +766,6 @@ def test_controller_summary(launch_runs, ctype):
     json.dumps(s)  # it is what RESULT.controller.json holds
 
 
-@pytest.mark.xfail(strict=True, reason="bug: simulate_closed_loop raises KeyError('none') for a scenario with "
-                                       "[controller] type = \"none\" (or none at all): build_controller reads "
-                                       "CONTROLLER_KEYS[ctype] and otherwise falls through to the PI branch")
 @pytest.mark.parametrize("section", [None, {"type": "none"}])
 def test_simulate_closed_loop_accepts_type_none(section):
     data = _launch("none", stop="0.3 s")

@@ -1,0 +1,295 @@
+"""Wall time of the tiremodel hybrid simulator against scipy's solve_ivp (Radau with events).
+
+Usage (from the repository root)::
+
+    . /tmp/venv/bin/activate
+    python benchmarks/simulator_speed.py [--repeats 5]
+
+Three 10 s quarter-car scenarios (no compliance), each at 1 ms and at 10 ms
+output steps:
+
+* ``launch_snow_10s``: launch on packed snow (mu_s 0.3, mu_k 0.2) from rest with
+  four times the carriable torque: traction, breakaway, 10 s of wheel spin;
+* ``spin_lock_coast_10s``: 10 m/s on a dry road (0.9 / 0.7) with constant
+  rolling resistance, 200 N*m in traction, a ramp to 2000 N*m (breakaway), the
+  torque released at 5 s (the wheel re-enters the traction band and locks with
+  the plastic impulse), then 5 s of coasting in traction;
+* ``stick_slip_cycles_10s``: the same car at 200 N*m with a 0.1 s pulse to
+  2000 N*m every 0.5 s: 20 breakaways and 20 locks (81 input segments).
+
+The peer is the same quarter car written here from tire-model.md (sections
+5 to 8) in plain numpy/Python: the three modes, the breakaway / band / lock /
+reversal guards as ``solve_ivp`` events, the lock impulse
+V+ = (m V + (J/r) Omega)/(m + J/r^2), integrated by Radau segment by segment
+between the torque profile's breakpoints (as tiremodel does), at the same
+tolerances (rtol 1e-9; atol 1e-9 m/s on V_x, 1e-9/r rad/s on Omega). It is only
+for this benchmark; the script checks that both give the same trajectory.
+
+tiremodel is timed cold (``tiremodel.runner.simulate``: the CasADi functions
+and IDAS integrators built, then the run, as ``tiremodel simulate`` does) and
+warm (a second ``run`` on the same simulator). Reported: best of ``--repeats``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import os
+import sys
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+
+import casadi as ca  # noqa: E402
+import numpy as np  # noqa: E402
+import scipy  # noqa: E402
+from scipy.integrate import solve_ivp  # noqa: E402
+
+from tiremodel.plants import GRAVITY  # noqa: E402
+from tiremodel.runner import build_simulator, quiet_casadi, simulate  # noqa: E402
+from tiremodel.scenario import parse_scenario  # noqa: E402
+
+TRACTION = "Tire is initially in traction"
+
+SCENARIOS = {
+    "launch_snow_10s": {
+        "tire": {"tire_radius": "0.31 m", "static_friction_coefficient": 0.3, "kinetic_friction_coefficient": 0.2,
+                 "initial_traction_state": TRACTION},
+        "vehicle": {"mass": "400 kg", "wheel_inertia": "1.2 kg*m^2"},
+        "initial": {"speed": "0 m/s"},
+        "input": {"torque": {"t": [0, 0.2, 10.0], "value": [0, 1460, 1460], "unit": "N*m"}},
+        "simulation": {"stop_time": "10 s"},
+    },
+    "spin_lock_coast_10s": {
+        "tire": {"tire_radius": "0.3 m", "static_friction_coefficient": 0.9, "kinetic_friction_coefficient": 0.7,
+                 "enable_resistance": True, "const_rolling_resistance_coefficient": 0.015,
+                 "initial_traction_state": TRACTION},
+        "vehicle": {"mass": "400 kg", "wheel_inertia": "1.2 kg*m^2"},
+        "initial": {"speed": "10 m/s"},
+        "input": {"torque": {"t": [0, 2.0, 2.1, 5.0, 5.1, 10.0], "value": [200, 200, 2000, 2000, 0, 0],
+                             "unit": "N*m"}},
+        "simulation": {"stop_time": "10 s"},
+    },
+}
+
+
+def _pulses() -> dict:
+    """200 N*m with a 0.1 s pulse to 2000 N*m every 0.5 s (1 ms ramps): 20 breakaway / lock cycles."""
+    t, v = [0.0], [200.0]
+    for k in range(20):
+        t0 = 0.5 * k + 0.2
+        t += [t0, t0 + 0.001, t0 + 0.1, t0 + 0.101]
+        v += [200.0, 2000.0, 2000.0, 200.0]
+    t.append(10.0)
+    v.append(200.0)
+    return {"t": t, "value": v, "unit": "N*m"}
+
+
+SCENARIOS["stick_slip_cycles_10s"] = {
+    "tire": dict(SCENARIOS["spin_lock_coast_10s"]["tire"]),
+    "vehicle": {"mass": "400 kg", "wheel_inertia": "1.2 kg*m^2"},
+    "initial": {"speed": "10 m/s"},
+    "input": {"torque": _pulses()},
+    "simulation": {"stop_time": "10 s"},
+}
+
+
+# ---------------------------------------------------------------------------------------
+# The peer: the quarter car of tire-model.md in numpy, integrated by scipy's Radau
+# ---------------------------------------------------------------------------------------
+class NumpyQuarterCar:
+    """Rigid tire on a flat road; modes 0 traction, +-1 slipping outside the band, +-2 inside it."""
+
+    def __init__(self, scn) -> None:
+        p, veh = scn.tire, scn.vehicle
+        self.r, self.m, self.J = p.tire_radius, veh.mass, veh.wheel_inertia
+        self.N = veh.mass * GRAVITY
+        self.F_s = p.static_friction_coefficient * self.N
+        self.F_k = p.kinetic_friction_coefficient * self.N
+        self.v_tol = p.v_traction_threshold
+        self.crr = p.const_rolling_resistance_coefficient if p.enable_resistance else 0.0
+        self.v_thr = p.v_threshold
+        prof = scn.inputs["T"]
+        self.t_bp = np.asarray(prof.breakpoints, float)
+        self.T_bp = np.asarray(prof.values, float)
+        self.mode = 0
+        self.events: list[tuple[float, str]] = []
+
+    # spec section 7 and 8
+    def F_rr(self, V: float) -> float:
+        return self.crr * self.N * math.tanh(4.0 * V / self.v_thr) if self.crr else 0.0
+
+    def F_req(self, V: float, T: float) -> float:
+        r, m, J = self.r, self.m, self.J
+        return (r * T / J + self.F_rr(V) / m) / (1.0 / m + r * r / J)
+
+    def rhs(self, t, y, T0, dT, t0):
+        V, W = y
+        T = T0 + dT * (t - t0)
+        if self.mode == 0:
+            F = self.F_req(V, T)
+        else:
+            F = math.copysign(self.F_k, self.mode)
+        return [(F - self.F_rr(V)) / self.m, (T - self.r * F) / self.J]
+
+    def make_events(self, T0, dT, t0):
+        def torque(t):
+            return T0 + dT * (t - t0)
+
+        def breakaway(t, y, *_):  # traction: F_s - |F_req|
+            return self.F_s - abs(self.F_req(y[0], torque(t))) if self.mode == 0 else 1.0
+
+        def enter_band(t, y, *_):  # outside: sigma*v_s - v_tol
+            s = self.mode
+            return (math.copysign(1, s) * (self.r * y[1] - y[0]) - self.v_tol) / self.v_tol if abs(s) == 1 else 1.0
+
+        def leave_band(t, y, *_):  # inside: (1 + 1e-3) v_tol - sigma*v_s
+            s = self.mode
+            return ((1 + 1e-3) * self.v_tol - math.copysign(1, s) * (self.r * y[1] - y[0])) / self.v_tol \
+                if abs(s) == 2 else 1.0
+
+        def reverse(t, y, *_):  # inside: sigma*v_s
+            s = self.mode
+            return math.copysign(1, s) * (self.r * y[1] - y[0]) / self.v_tol if abs(s) == 2 else 1.0
+
+        def lock(t, y, *_):  # inside: |F_req| - F_s
+            return (abs(self.F_req(y[0], torque(t))) - (1 - 1e-6) * self.F_s) / self.F_s if abs(self.mode) == 2 \
+                else 1.0
+
+        evs = [breakaway, enter_band, leave_band, reverse, lock]
+        for e in evs:
+            e.terminal, e.direction = True, -1
+        return evs
+
+    def _lock(self, t: float, y: np.ndarray) -> np.ndarray:
+        V, W = y
+        Vp = (self.m * V + (self.J / self.r) * W) / (self.m + self.J / self.r**2)  # plastic impulse
+        self.mode = 0
+        self.events.append((t, "lock"))
+        return np.array([Vp, Vp / self.r])
+
+    def fire(self, k: int, t: float, y: np.ndarray, T: float) -> np.ndarray:
+        """The transition of event k (its guard just crossed zero), then whatever else now holds."""
+        s = self.mode
+        sigma = int(math.copysign(1, s)) if s else 0
+        if k == 0:  # breakaway, to the side of F_req, inside the band
+            self.mode = 2 if self.F_req(y[0], T) > 0 else -2
+            self.events.append((t, "breakaway"))
+        elif k == 1:  # into the band
+            self.mode = 2 * sigma
+        elif k == 2:  # out of the band
+            self.mode = sigma
+        elif k == 3:  # v_s through zero without locking
+            self.mode = -s
+            self.events.append((t, "slip reversal"))
+        elif k == 4:
+            return self.settle(t, self._lock(t, y), T)
+        return self.settle(t, y, T)
+
+    def settle(self, t: float, y: np.ndarray, T: float) -> np.ndarray:
+        """Apply the transitions whose guard holds at (t, y) (tire-model.md section 6)."""
+        for _ in range(5):
+            V, W = y
+            v_s = self.r * W - V
+            s = self.mode
+            if s == 0 and abs(self.F_req(V, T)) > self.F_s:
+                self.mode = 2 if self.F_req(V, T) > 0 else -2
+                self.events.append((t, "breakaway"))
+            elif abs(s) == 1 and math.copysign(1, s) * v_s <= self.v_tol:
+                self.mode = 2 * int(math.copysign(1, s))
+                self.events.append((t, "enter band"))
+            elif abs(s) == 2 and abs(self.F_req(V, T)) <= (1 - 1e-6) * self.F_s:
+                y = self._lock(t, y)
+            elif abs(s) == 2 and math.copysign(1, s) * v_s > (1 + 1e-3) * self.v_tol:
+                self.mode = int(math.copysign(1, s))
+            else:  # (a slip reversal is left to its event: at v_s = 0 the side is where the slip moves)
+                break
+        return y
+
+    def run(self, t_end: float, dt_out: float, V0: float, rtol: float = 1e-9):
+        grid = np.arange(int(round(t_end / dt_out)) + 1) * dt_out
+        out = np.full((2, len(grid)), np.nan)
+        y = np.array([V0, V0 / self.r])
+        self.mode, self.events = 0, []
+        bps = sorted({0.0, t_end, *[b for b in self.t_bp if 0 < b < t_end]})
+        atol = [1e-9, 1e-9 / self.r]
+        out[:, 0] = y
+        for ta, tb in zip(bps[:-1], bps[1:]):
+            T0 = float(np.interp(ta, self.t_bp, self.T_bp))
+            dT = (float(np.interp(tb, self.t_bp, self.T_bp)) - T0) / (tb - ta)
+            t = ta
+            y = self.settle(t, y, T0)
+            while t < tb - 1e-12:
+                evs = self.make_events(T0, dT, ta)
+                sel = (grid > t + 1e-12) & (grid < tb - 1e-12)
+                t_eval = np.append(grid[sel], tb)  # tb too: the state where the next segment starts
+                sol = solve_ivp(self.rhs, (t, tb), y, method="Radau", t_eval=t_eval, events=evs,
+                                rtol=rtol, atol=atol, args=(T0, dT, ta))
+                ts = np.asarray(sol.t, dtype=float)
+                if ts.size:
+                    on_grid = np.abs(ts / dt_out - np.round(ts / dt_out)) < 1e-9
+                    out[:, np.round(ts[on_grid] / dt_out).astype(int)] = np.asarray(sol.y)[:, on_grid]
+                if sol.status == 1:  # an event: the state there, the transition, and on
+                    k = next(i for i, te in enumerate(sol.t_events) if te.size)
+                    t = float(sol.t_events[k][0])
+                    y = self.fire(k, t, sol.y_events[k][0], T0 + dT * (t - ta))
+                elif sol.status == 0:
+                    t, y = tb, sol.y[:, -1]
+                else:
+                    raise RuntimeError(sol.message)
+        return grid, out
+
+
+# ---------------------------------------------------------------------------------------
+def best_of(fn, repeats: int):
+    best, value = math.inf, None
+    for _ in range(repeats):
+        start = time.perf_counter()
+        value = fn()
+        best = min(best, time.perf_counter() - start)
+    return best, value
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--repeats", type=int, default=5)
+    args = ap.parse_args(argv)
+    print(f"python {sys.version.split()[0]}, casadi {ca.__version__}, scipy {scipy.__version__}, "
+          f"numpy {np.__version__}, {os.cpu_count()} CPUs; best of {args.repeats}\n")
+    hdr = (f"{'scenario':<22} {'output':>6} {'rows':>6} {'tm cold s':>9} {'tm warm s':>9} {'scipy s':>8} "
+           f"{'cold/scipy':>10} {'warm/scipy':>10} {'events tm/sp':>12} {'max|dV| m/s':>11}")
+    print(hdr)
+    print("-" * len(hdr))
+    for name, data in SCENARIOS.items():
+        for step in ("1 ms", "10 ms"):
+            d = {k: dict(v) for k, v in data.items()}
+            d["simulation"]["output_step"] = step
+            scn = parse_scenario(d, name)
+            cold, res = best_of(lambda: simulate(scn), args.repeats)
+            sim = build_simulator(scn)
+            with quiet_casadi():
+                sim.run(scn.initial, scn.inputs, scn.stop_time, scn.output_step)  # integrators built here
+
+                def warm_run():
+                    return sim.run(scn.initial, scn.inputs, scn.stop_time, scn.output_step)
+                warm, _ = best_of(warm_run, args.repeats)
+            peer = NumpyQuarterCar(scn)
+            t_sp, (grid, y) = best_of(lambda: peer.run(scn.stop_time, scn.output_step, scn.initial.speed),
+                                      args.repeats)
+            n = min(len(grid), len(res.t))
+            assert np.allclose(grid[:n], res.t[:n]) and np.all(np.isfinite(y))
+            dV = float(np.nanmax(np.abs(y[0, :n] - res.V_x[:n])))
+            ev_tm = len(res.mode_changes)
+            ev_sp = sum(1 for _, kind in peer.events if kind in ("breakaway", "lock", "slip reversal"))
+            print(f"{name:<22} {step:>6} {len(res):>6} {cold:>9.4f} {warm:>9.4f} {t_sp:>8.4f} "
+                  f"{cold / t_sp:>10.1f} {warm / t_sp:>10.1f} {f'{ev_tm}/{ev_sp}':>12} {dV:>11.2e}")
+    print("\ntm = tiremodel (IDAS, reltol 1e-9); scipy = solve_ivp Radau with events on the numpy quarter car "
+          "(rtol 1e-9); ratio = tiremodel time / scipy time (> 1: tiremodel slower).\nevents: mode changes reported by tiremodel / breakaway, "
+          "lock and reversal events of the peer; max|dV|: largest difference of V_x on the output grid.")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
