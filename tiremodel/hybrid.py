@@ -60,6 +60,11 @@ class SolverOptions:
         Most output steps integrated in one call.
     guard_tol : float
         A guard (scaled to order one) counts as violated below ``-guard_tol``.
+    dense_split : int
+        A call of at least this many output steps is first crossed with events
+        and a single output; when no guard fired, its rows come from the
+        event-free integrator (several times cheaper per row). A large number
+        turns this off.
     """
 
     reltol: float = 1e-9
@@ -67,6 +72,7 @@ class SolverOptions:
     max_events: int = 100000
     chunk: int = 256
     guard_tol: float = 1e-9
+    dense_split: int = 16
 
 
 @dataclass(frozen=True)
@@ -107,6 +113,7 @@ class _RunState:
     events: list[Event] = field(default_factory=list)
     stop: tuple[float, np.ndarray] | None = None
     error: TireModelError | None = None
+    transitions: int = 0
 
 
 class ModeMachine:
@@ -350,6 +357,7 @@ class _Transition(ca.Callback):
 
     def eval(self, arg):  # noqa: ANN001, ANN201 - CasADi's signature
         index, tau, X, _Z, P, U = arg
+        self.machine.run.transitions += 1
         t = float(P[0]) + float(P[1]) * float(tau)
         U = np.asarray(U).ravel()
         X_plus = self.machine.settle(t, np.asarray(X).ravel(), U, forced=int(index))
@@ -387,7 +395,7 @@ class HybridSimulator:
         self.nx = len(model.state_names)
         self.nu = 2 * len(model.channels)
         self._transition = _Transition(self.machine, self.nx, self.nu)
-        self._integrators: dict[int, ca.Function] = {}
+        self._integrators: dict[tuple[int, bool], ca.Function] = {}
         # every output and the stored energy stacked in one matrix, evaluated 1024 rows per call
         ts, Xs, Zs, Us = ca.SX.sym("t"), ca.SX.sym("X", self.nx), ca.SX.sym("Z", 2), ca.SX.sym("U", self.nu)
         stacked = ca.vertcat(*model.outputs(ts, Xs, Zs, Us), model.stored_energy(Xs))
@@ -403,20 +411,28 @@ class HybridSimulator:
         self._dae = {"t": tau, "x": X, "z": Z, "p": P, "u": U, "ode": P[1] * ode, "alg": alg,
                      "zero": model.guards(t, X, U)}
 
-    def integrator(self, n: int) -> ca.Function:
-        """The IDAS integrator over ``n`` output steps (built on first use, then reused)."""
-        F = self._integrators.get(n)
+    def integrator(self, n: int, events: bool = True) -> ca.Function:
+        """The IDAS integrator over ``n`` output steps (built on first use, then reused).
+
+        ``events=False`` gives the same DAE without its zero-crossing
+        indicators, for a stretch already known to have none.
+        """
+        F = self._integrators.get((n, events))
         if F is None:
             opts: dict[str, Any] = {
-                "transition": self._transition,
-                "max_events": self.options.max_events,
                 "reltol": self.options.reltol,
                 "abstolv": list(np.concatenate([self.model.abstol, [1e-9, 1e-9]]) * self.options.abstol_scale),
                 "max_num_steps": 20000,
                 "calc_ic": True,
             }
-            F = ca.integrator(f"tire_idas_{n}", "idas", self._dae, 0.0, [float(k) for k in range(1, n + 1)], opts)
-            self._integrators[n] = F
+            dae = dict(self._dae)
+            if events:
+                opts.update(transition=self._transition, max_events=self.options.max_events)
+            else:
+                dae.pop("zero")
+            name = f"tire_idas_{n}" if events else f"tire_idas_{n}_plain"
+            F = ca.integrator(name, "idas", dae, 0.0, [float(k) for k in range(1, n + 1)], opts)
+            self._integrators[(n, events)] = F
         return F
 
     # -- inputs ---------------------------------------------------------------------------
@@ -635,6 +651,26 @@ class HybridSimulator:
         """
         run = self.machine.run
         saved = (len(run.events), run.stop, run.error)
+        if n >= self.options.dense_split and depth == 0:
+            # every output row costs IDAS's event machinery a DAE and a derivative evaluation: first
+            # cross the whole stretch with events and one output; if no guard crossed zero, the rows
+            # come from the same DAE without indicators, else the stretch is redone with them
+            before = run.transitions
+            try:
+                self.integrator(1)(x0=X, z0=Z, p=[pos, h * n], u=U)
+                self._calls += 1
+                quiet = run.transitions == before
+            except RuntimeError:
+                quiet = False
+            if quiet:
+                try:
+                    out = self.integrator(n, events=False)(x0=X, z0=Z, p=[pos, h], u=np.tile(U, (n, 1)).T)
+                    self._calls += 1
+                    return np.asarray(out["xf"]).reshape(self.nx, n), np.asarray(out["zf"]).reshape(2, n)
+                except RuntimeError:
+                    pass
+            del run.events[saved[0]:]
+            run.stop, run.error = saved[1], saved[2]
         try:
             out = self.integrator(n)(x0=X, z0=Z, p=[pos, h], u=np.tile(U, (n, 1)).T)
             self._calls += 1
