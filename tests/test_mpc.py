@@ -695,8 +695,8 @@ def test_launch_on_snow_pi_reported(launch_runs):
 
 
 def _applied_bounds(res, demand_profile, dt: float, drive: bool, tol: float = 1e-6):
-    """Row t in (t_k, t_k+1] carries the torque chosen at t_k (zero-order hold) for demand(t_k)."""
-    k = np.maximum(np.ceil(res.t / dt - 1e-9) - 1, 0)
+    """Row t in [t_k, t_k+1) carries the torque chosen at t_k (zero-order hold) for demand(t_k)."""
+    k = np.floor(res.t / dt + 1e-9)
     dem = np.array([float(demand_profile.value(kk * dt)) for kk in k])
     T = res.T
     if drive:

@@ -147,7 +147,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
     if report:
         (report / "report.json").write_text(json.dumps(rows, indent=2, default=str) + "\n")
     n_pass = sum(r["status"] == "pass" for r in rows)
-    print(f"{n_pass} of {len(rows)} scenarios passed")
+    print(f"{n_pass} of {len(rows)} scenarios passed", file=sys.stderr)
     return worst
 
 

@@ -318,6 +318,7 @@ class ModeMachine:
             sigma = self._slip_direction(0.0, X, U, prefer=_sign(v_s))
             if sigma is None:  # no slip side is consistent: the tire sticks
                 X[self.i_mode] = 0.0
+                self._record(self.run.t0, "mode", _sign(v_s), 0, "lock")
             else:
                 self._set_slip(0.0, X, U, sigma)
                 if abs(X[self.i_mode]) == 2:
@@ -436,7 +437,8 @@ class HybridSimulator:
         return F
 
     # -- inputs ---------------------------------------------------------------------------
-    def _inputs(self, inputs: Mapping[str, Profile], t: float, held_torque: float | None) -> np.ndarray:
+    def _inputs(self, inputs: Mapping[str, Profile], t: float, held_torque: float | None,
+                nudge: bool = True) -> np.ndarray:
         U = np.zeros(self.nu)
         for k, ch in enumerate(self.model.channels):
             prof = inputs.get(ch)
@@ -450,7 +452,7 @@ class HybridSimulator:
         # to, so that N_eff does not jump within IDAS's first step
         k = self.model.channels.index("N")
         thr = self.params.F_vertical_threshold
-        if U[2 * k + 1] != 0.0 and abs(U[2 * k] - thr) <= 1e-9 * thr:
+        if nudge and U[2 * k + 1] != 0.0 and abs(U[2 * k] - thr) <= 1e-9 * thr:
             U[2 * k] = thr + math.copysign(1e-9 * thr, U[2 * k + 1])
         return U
 
@@ -542,6 +544,8 @@ class HybridSimulator:
                 raise ValueError("a controller needs a sample_time > 0")
             n_samples = int(math.ceil(t_end / sample_time - 1e-9))
             breaks.update(k * sample_time for k in range(n_samples) if k * sample_time < t_end)
+        if self.model.stop_when_stopped and initial.speed <= 0.0 and len(grid) > 1:
+            breaks.add(float(grid[1]))  # "the first t > 0 with V_x <= 0": look again after one output step
         bounds = sorted(breaks)
 
         held: float | None = None
@@ -561,15 +565,18 @@ class HybridSimulator:
                         raise SolverError(f"t = {ta:.6g} s: the controller returned a torque of {held}", ta)
                 U = self._inputs(inputs, ta, held)
                 X = machine.initial(X, U) if s == 0 else machine.settle(0.0, X, U)
-                if s == 0:
-                    Xo[:, 0], Uo[:, 0] = X, U
-                    Zo[:, 0] = np.asarray(self.model.z_guess(0.0, X, U)).ravel()
-                    row = 1
                 if run.stop is not None:
                     stopped_at = row
                     break
-                # output rows inside (ta, tb]
-                last = int(np.searchsorted(grid, tb + 1e-12, side="right"))
+                # a row at the segment's start shows the state after the input's step (right-continuous)
+                if row < n_rows and abs(grid[row] - ta) <= 1e-9:
+                    U_row = self._inputs(inputs, ta, held, nudge=False)
+                    Xo[:, row], Uo[:, row], To[row] = X, U_row, 0.0
+                    Zo[:, row] = np.asarray(self.model.z_guess(0.0, X, U_row)).ravel()
+                    row += 1
+                # output rows inside (ta, tb), and tb itself at the end of the run
+                end = tb + 1e-12 if s == len(bounds) - 2 else tb - 1e-9
+                last = int(np.searchsorted(grid, end, side="right"))
                 stops = [grid[i] - ta for i in range(row, last)]
                 if not stops or abs(stops[-1] - (tb - ta)) > 1e-12:
                     stops.append(tb - ta)

@@ -193,6 +193,7 @@ class PlantModel:
     distance_steps: tuple[float, ...] = field(default=())
     has_brake: bool = True
     can_lock: bool = True
+    stop_when_stopped: bool = False
 
     def index(self, name: str) -> int:
         """Position of state ``name`` in X."""
@@ -361,6 +362,7 @@ class _PlantBuilder:
             guards=guards, info=info, outputs=outputs, lock_reset=lock_reset, brake_lock=brake_lock,
             z_guess=z_guess, stored_energy=stored, abstol=abstol, force_scale=self.force_scale, torque_scale=self.torque_scale,
             distance_steps=steps, has_brake=not self.rig, can_lock=not self.rig or self.compliance,
+            stop_when_stopped=self.stop_when_stopped,
         )
 
     def _guards(self, cl: dict[str, ca.SX]) -> ca.SX:
