@@ -70,7 +70,7 @@ class SolverOptions:
     reltol: float = 1e-9
     abstol_scale: float = 1.0
     max_events: int = 100000
-    chunk: int = 256
+    chunk: int = 1024
     guard_tol: float = 1e-9
     dense_split: int = 16
 
