@@ -11,7 +11,6 @@ failure.
 
 from __future__ import annotations
 
-import copy
 import csv
 import json
 import re

@@ -30,7 +30,6 @@ import numpy as np
 import pytest
 
 from tiremodel import (
-    GRAVITY,
     HybridSimulator,
     InitialState,
     Profile,

@@ -16,7 +16,6 @@ plan" is.
 
 from __future__ import annotations
 
-import copy
 import json
 import math
 import tomllib

@@ -32,7 +32,7 @@ import casadi as ca
 import numpy as np
 
 from .errors import ExtrapolationError, InconsistentStateError, SolverError, TireModelError
-from .options import InitialTractionState
+from .options import FrictionModel, InitialTractionState
 from .parameters import TireParameters
 from .plants import BAND_HYSTERESIS, FROZEN, Guard, PlantModel
 from .profiles import Basis, Profile
@@ -134,7 +134,8 @@ class ModeMachine:
         self.i_w = model.index("Omega") if "Omega" in model.state_names else None
         self.run: _RunState = _RunState()
         self.table_range = (
-            (params.slip_vector[0], params.slip_vector[-1]) if params.friction_model.name == "TABLE" else (0.0, 0.0)
+            (params.slip_vector[0], params.slip_vector[-1]) if params.friction_model is FrictionModel.TABLE
+            else (0.0, 0.0)
         )
 
     # -- numeric views of the plant's functions -------------------------------------------
@@ -183,7 +184,6 @@ class ModeMachine:
         return X
 
     def _apply(self, k: int, t: float, X: np.ndarray, U: np.ndarray) -> np.ndarray:
-        p = self.params
         t_abs = self.run.t_segment + t
         code = X[self.i_mode]
         sigma = _sign(code)

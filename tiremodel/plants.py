@@ -259,9 +259,6 @@ class _PlantBuilder:
 
     def _equations(self, t: ca.SX, X: ca.SX, U: ca.SX, Z: ca.SX | None) -> dict[str, ca.SX]:
         """Every quantity of the plant; with Z=None the closed-form traction force is used."""
-        p = self.tire.params
-        r = p.tire_radius
-        k, c = p.k_longitudinal, p.C_longitudinal
         s = self._unpack(t, X, U)
         V, W = s["V_x"], s["Omega"]
         code, b = s["tire_mode"], s["brake"]
@@ -512,7 +509,7 @@ class QuarterCar(_PlantBuilder):
         """F_req in closed form, F_c as a function of F_x, and the holding torque."""
         p = self.tire.params
         r, k, c = p.tire_radius, p.k_longitudinal, p.C_longitudinal
-        m, J = self.vehicle.mass, self.vehicle.wheel_inertia
+        m = self.vehicle.mass
         V, W, b = s["V_x"], s["Omega"], s["brake"]
         if not self.compliance:
             free = self.traction_force_required(V, T_free, s["in_N"])
@@ -528,9 +525,9 @@ class QuarterCar(_PlantBuilder):
 
     def _kinematics(self, eq: dict[str, ca.SX]) -> None:
         p = self.tire.params
-        r, k, c = p.tire_radius, p.k_longitudinal, p.C_longitudinal
+        r, c = p.tire_radius, p.C_longitudinal
         m, J = self.vehicle.mass, self.vehicle.wheel_inertia
-        V, W, b = eq["V_x"], eq["Omega"], eq["brake"]
+        V, W = eq["V_x"], eq["Omega"]
         F_x, F_c, T_ax = eq["F_x"], eq["F_c"], eq["T_ax"]
         eq["d_x"] = V
         eq["d_V_x"] = (F_x - eq["resist"]) / m
@@ -552,7 +549,6 @@ class QuarterCar(_PlantBuilder):
     def _residuals(self, eq: dict[str, ca.SX]) -> ca.SX:
         p = self.tire.params
         r = p.tire_radius
-        b = eq["brake"]
         F_x, T_ax = eq["F_x"], eq["T_ax"]
         if not self.compliance:
             constraint = r * eq["d_Omega"] - eq["d_V_x"]
@@ -632,7 +628,7 @@ class TestRig(_PlantBuilder):
 
     def _kinematics(self, eq: dict[str, ca.SX]) -> None:
         p = self.tire.params
-        r, k, c = p.tire_radius, p.k_longitudinal, p.C_longitudinal
+        r, c = p.tire_radius, p.C_longitudinal
         V, W = eq["V_x"], eq["Omega"]
         F_x, F_c = eq["F_x"], eq["F_c"]
         eq["d_x"] = V
