@@ -553,7 +553,7 @@ class HybridSimulator:
             held = 0.0
         X = self._x0(initial, inputs)
         U = self._inputs(inputs, 0.0, held)
-        self._calls = calls = 0
+        self._calls = 0
         row = 0
         stopped_at: int | None = None
         try:
@@ -580,13 +580,13 @@ class HybridSimulator:
                 stops = [grid[i] - ta for i in range(row, last)]
                 if not stops or abs(stops[-1] - (tb - ta)) > 1e-12:
                     stops.append(tb - ta)
-                X, calls, row, done = self._integrate(X, U, stops, grid, row, last, Xo, Zo, Uo, To, calls)
+                X, row, done = self._integrate(X, U, stops, grid, row, last, Xo, Zo, Uo, To)
                 if done:
                     stopped_at = row
                     break
         except TireModelError as err:
             err.partial_result = self._result(grid[:row], Xo[:, :row], Zo[:, :row], Uo[:, :row], To[:row],
-                                              run, calls, wall, False, str(err))
+                                              run, self._calls, wall, False, str(err))
             raise
         if stopped_at is not None and run.stop is not None:
             t_stop, X_stop = run.stop
@@ -597,14 +597,14 @@ class HybridSimulator:
             To[i] = t_stop - run.t_segment
             Zo[:, i] = np.asarray(self.model.z_guess(To[i], X_stop, U)).ravel()
             row = i + 1
-        result = self._result(grid[:row], Xo[:, :row], Zo[:, :row], Uo[:, :row], To[:row], run, calls, wall,
+        result = self._result(grid[:row], Xo[:, :row], Zo[:, :row], Uo[:, :row], To[:row], run, self._calls, wall,
                               True, "")
         if run.error is not None:
             run.error.partial_result = result
             raise run.error
         return result
 
-    def _integrate(self, X, U, stops, grid, row, last, Xo, Zo, Uo, To, calls):
+    def _integrate(self, X, U, stops, grid, row, last, Xo, Zo, Uo, To):
         """Integrate one segment through the offsets ``stops`` [s since segment start]."""
         machine = self.machine
         pos = 0.0
@@ -618,7 +618,6 @@ class HybridSimulator:
                    and abs((stops[i + n] - stops[i + n - 1]) - h) <= 1e-9 * max(h, 1e-12)):
                 n += 1
             xf, zf = self._advance(X, Z, U, pos, h, n)
-            calls = self._calls
             # the steps of this call that are output rows: those on the grid, before any stop
             offs = np.asarray(stops[i : i + n])
             t_abs = machine.run.t_segment + offs
@@ -637,15 +636,15 @@ class HybridSimulator:
                 Uo[:, rows] = U[:, None]
                 row += j.size
             if stopped:
-                return X, calls, row, True
+                return X, row, True
             X, Z = xf[:, -1], zf[:, -1]
             if machine.run.stop is not None:
-                return X, calls, row, True
+                return X, row, True
             pos = stops[i + n - 1]
             i += n
             X = machine.settle(pos, X, U)
             Z = np.asarray(self.model.z_guess(pos, X, U)).ravel()
-        return X, calls, row, False
+        return X, row, False
 
     def _advance(self, X: np.ndarray, Z: np.ndarray, U: np.ndarray, pos: float, h: float, n: int,
                  depth: int = 0) -> tuple[np.ndarray, np.ndarray]:

@@ -72,18 +72,6 @@ class Guard:
     BRAKE_HOLD = 8  # brake holding: |T| - |T_hold| under a brake demand
     STOP = 9  # stop_when = "stopped": V_x
     FIRST_STEP = 10  # then one per breakpoint of a profile over distance: x_k - x (IDAS restarts there)
-    NAMES = (
-        "normal force below threshold",
-        "breakaway",
-        "enter traction band",
-        "leave traction band",
-        "slip reversal",
-        "lock",
-        "table range",
-        "wheel stops turning",
-        "brake releases",
-        "stopped",
-    )
 
 
 BAND_HYSTERESIS = 1e-3
