@@ -522,7 +522,8 @@ class HybridSimulator:
         machine = self.machine
         machine.run = run = _RunState()
         n_out = int(math.floor(t_end / dt_out + 1e-9))
-        grid = np.arange(n_out + 1) * dt_out
+        # output times to 12 significant digits: 0.3, not 0.30000000000000004
+        grid = np.array([float(f"{k * dt_out:.12g}") for k in range(n_out + 1)])
         if grid[-1] < t_end - 1e-12:
             grid = np.append(grid, t_end)
         n_rows = len(grid)
