@@ -2,7 +2,7 @@
 
 Usage (from the repository root)::
 
-    . /tmp/venv/bin/activate
+    pip install -e ".[test]"   # once
     python benchmarks/mpc_solve_times.py                 # the shipped scenarios
     python benchmarks/mpc_solve_times.py FILE.toml ...   # others
 

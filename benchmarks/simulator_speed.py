@@ -2,7 +2,7 @@
 
 Usage (from the repository root)::
 
-    . /tmp/venv/bin/activate
+    pip install -e ".[test]"   # once
     python benchmarks/simulator_speed.py [--repeats 5]
 
 Three 10 s quarter-car scenarios (no compliance), each at 1 ms and at 10 ms
