@@ -114,6 +114,7 @@ class _RunState:
     stop: tuple[float, np.ndarray] | None = None
     error: TireModelError | None = None
     transitions: int = 0
+    fatal: TireModelError | None = None  # an error that no retry can mend
 
 
 class ModeMachine:
@@ -181,7 +182,12 @@ class ModeMachine:
                     return X
                 k = int(violated[0])
             X = self._apply(k, t, X, U)
-        return X
+        t_abs = self.run.t_segment + t
+        self.run.fatal = SolverError(
+            f"t = {t_abs:.6g} s: the mode machine did not settle after 16 transitions "
+            f"(mode {public_mode(X[self.i_mode])}, guards {np.round(self.guards(t, X, U), 6).tolist()})",
+            t_abs, "mode chattering")
+        raise self.run.fatal
 
     def _apply(self, k: int, t: float, X: np.ndarray, U: np.ndarray) -> np.ndarray:
         t_abs = self.run.t_segment + t
@@ -668,6 +674,8 @@ class HybridSimulator:
                 self._calls += 1
                 quiet = run.transitions == before
             except RuntimeError:
+                if run.fatal is not None:
+                    raise run.fatal from None
                 quiet = False
             if quiet:
                 try:
@@ -683,6 +691,8 @@ class HybridSimulator:
             self._calls += 1
             return np.asarray(out["xf"]).reshape(self.nx, n), np.asarray(out["zf"]).reshape(2, n)
         except RuntimeError as exc:
+            if run.fatal is not None:
+                raise run.fatal from None
             del run.events[saved[0]:]
             run.stop, run.error = saved[1], saved[2]
             if depth >= 6:
