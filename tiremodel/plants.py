@@ -25,7 +25,7 @@ the side v_s > 0 / v_s < 0; ``+2``/``-2`` slipping inside the band;
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import casadi as ca
 import numpy as np
@@ -178,7 +178,6 @@ class PlantModel:
     abstol: np.ndarray
     force_scale: float
     torque_scale: float
-    distance_steps: tuple[float, ...] = field(default=())
     has_brake: bool = True
     can_lock: bool = True
     stop_when_stopped: bool = False
@@ -224,6 +223,7 @@ class _PlantBuilder:
         names += ["W_axle", "E_friction", "E_rolling", "E_drag", "E_damper", "tire_mode", "brake"]
         self.state_names = tuple(names)
         self.channels = CHANNELS + (("V_x", "Omega") if self.rig else ())
+        self.distance_breaks = tuple(sorted({b for prof in self.distance_profiles.values() for b in prof.breaks()}))
 
     # -- helpers --------------------------------------------------------------------------
     def _unpack(self, t: ca.SX, X: ca.SX, U: ca.SX) -> dict[str, ca.SX]:
@@ -263,26 +263,25 @@ class _PlantBuilder:
         resist = self._resistances(s)
         # drive torque as the brake passes it on while the wheel turns in direction b
         T_free = ca.if_else(T >= 0, T, _sign(b) * T)
+        s["T_free"] = T_free
 
-        if self.compliance and not self.inertia:
-            S_table = self.tire.slip(V, W)[0]  # S_0: without the deformation rate (spec section 5)
-        elif self.inertia:
-            S_table = self.tire.slip(V, s["Omega_t"])[0]
-        else:
-            S_table = self.tire.slip(V, W)[0]
+        # the table's slip: the tread's with tread inertia; the axle's otherwise, which with a massless
+        # compliant tread is S_0, without the deformation rate (spec section 5)
+        S_table = self.tire.slip(V, s["Omega_t"] if self.inertia else W)[0]
         F_s, F_k = self.tire.friction_limits(S_table, N, M)
         mu_s, mu_k, corrected = self.tire.friction_coefficients(S_table, M)
 
-        F_req, F_c_fn, T_locked = self._required_force(s, T_free, resist)
-        F_closed = ca.if_else(traction, F_req, sigma * F_k)
+        F_req, F_c_state = self._required_force(s, resist)
         if Z is None:
-            F_x = F_closed
-            F_c = F_c_fn(F_x)
-            T_ax = ca.if_else(locked, T_locked(F_x, F_c), T_free)
+            F_x = ca.if_else(traction, F_req, sigma * F_k)
         else:
             F_x = Z[0] * self.force_scale
+        # the carcass force: the tread ring's spring and damper with tread inertia, else F_x itself
+        F_c = F_x if F_c_state is None else F_c_state
+        if Z is None:
+            T_ax = ca.if_else(locked, self.tire.params.tire_radius * F_c, T_free)
+        else:
             T_ax = Z[1] * self.torque_scale
-            F_c = F_c_fn(F_x)
         eq = dict(s)
         eq.update(
             F_s=F_s, F_k=F_k, mu_s=mu_s, mu_k=mu_k, corrected=corrected, N_eff=n_eff, F_rr=F_rr,
@@ -294,11 +293,48 @@ class _PlantBuilder:
             eq["alg"] = self._residuals(eq)
         return eq
 
+    def _required_force(self, s: dict[str, ca.SX], resist: ca.SX) -> tuple[ca.SX, ca.SX | None]:
+        """F_req in closed form, and the carcass force F_c when it is a state of its own (tread inertia)."""
+        p = self.tire.params
+        r, k, c = p.tire_radius, p.k_longitudinal, p.C_longitudinal
+        if not self.compliance:
+            return self._rigid_required_force(s, resist), None
+        if not self.inertia:  # massless tread: the force that keeps it rolling is the carcass force
+            return k * s["u"] + c * (r * s["Omega"] - s["V_x"]), None
+        F_c = k * s["u"] + c * r * (s["Omega"] - s["Omega_t"])
+        return self._tread_required_force(s, F_c, resist), F_c
+
+    def _kinematics(self, eq: dict[str, ca.SX]) -> None:
+        """Derivatives of every state, slip and power terms (tire-model.md, sections 3, 8 and 10)."""
+        p = self.tire.params
+        r, c = p.tire_radius, p.C_longitudinal
+        V, W = eq["V_x"], eq["Omega"]
+        eq["d_x"] = V
+        self._axle(eq)
+        du, W_t = self._tread(eq)
+        eq["dv_s"] = r * eq["d_Omega_t" if self.inertia else "d_Omega"] - eq["d_V_x"]
+        eq["S"], eq["v_s"] = self.tire.slip(V, W_t)
+        eq["d_W_axle"] = eq["T_ax"] * W
+        eq["d_E_friction"] = eq["F_x"] * eq["v_s"]
+        eq["d_E_rolling"] = eq["F_rr"] * V
+        eq["d_E_drag"] = self._drag(V) * V
+        eq["d_E_damper"] = c * du**2 if self.compliance else ca.SX(0.0)
+        eq["d_tire_mode"] = ca.SX(0.0)
+        eq["d_brake"] = ca.SX(0.0)
+        eq["T_hold"] = r * eq["F_c"]  # the torque that holds the axle: J*dOmega/dt = 0
+
     # the plant-specific parts -----------------------------------------------------------
-    def _required_force(self, s, T_free, resist):  # pragma: no cover - abstract
+    def _rigid_required_force(self, s, resist):  # pragma: no cover - abstract
         raise NotImplementedError
 
-    def _kinematics(self, eq):  # pragma: no cover - abstract
+    def _tread_required_force(self, s, F_c, resist):  # pragma: no cover - abstract
+        raise NotImplementedError
+
+    def _axle(self, eq):  # pragma: no cover - abstract
+        """Set d_V_x and d_Omega, the hub's and the axle's accelerations."""
+        raise NotImplementedError
+
+    def _drag(self, V):  # pragma: no cover - abstract
         raise NotImplementedError
 
     def _residuals(self, eq):  # pragma: no cover - abstract
@@ -341,12 +377,11 @@ class _PlantBuilder:
         brake_lock = ca.Function("brake_lock", [X], [self._brake_lock(X)], ["X"], ["X_plus"])
         stored = ca.Function("stored_energy", [X], [self._stored_energy(X)], ["X"], ["E"])
         abstol = np.array([self._abstol(n) for n in self.state_names])
-        steps = tuple(sorted({b for prof in self.distance_profiles.values() for b in prof.breaks()}))
         return PlantModel(
             name=type(self).__name__, state_names=self.state_names, channels=self.channels, dae=dae,
             guards=guards, info=info, outputs=outputs, lock_reset=lock_reset, brake_lock=brake_lock,
             z_guess=z_guess, stored_energy=stored, abstol=abstol, force_scale=self.force_scale, torque_scale=self.torque_scale,
-            distance_steps=steps, has_brake=not self.rig, can_lock=not self.rig or self.compliance,
+            has_brake=not self.rig, can_lock=not self.rig or self.compliance,
             stop_when_stopped=self.stop_when_stopped,
         )
 
@@ -384,8 +419,7 @@ class _PlantBuilder:
             g[Guard.BRAKE_HOLD] = ca.if_else(cl["locked"], (-cl["in_T"] - ca.fabs(cl["T_hold"])) / self.torque_scale, one)
             if self.stop_when_stopped:
                 g[Guard.STOP] = cl["V_x"] / v_tol
-        for x_k in sorted({bk for prof in self.distance_profiles.values() for bk in prof.breaks()}):
-            g.append(x_k - cl["x"])
+        g += [x_k - cl["x"] for x_k in self.distance_breaks]
         expr = ca.vertcat(*g)
         return ca.if_else(cl["frozen"], ca.DM.ones(expr.shape), expr)
 
@@ -480,8 +514,10 @@ class QuarterCar(_PlantBuilder):
         super().__init__(tire, distance_profiles=distance_profiles, stop_when_stopped=stop_when_stopped)
         r, m, J = tire.params.tire_radius, vehicle.mass, vehicle.wheel_inertia
         V, N, T = ca.SX.sym("V_x"), ca.SX.sym("N"), ca.SX.sym("T")
-        drag = 0.5 * vehicle.air_density * vehicle.drag_area * V * ca.fabs(V)
-        resist = tire.rolling_resistance(V, N) + drag + m * GRAVITY * math.sin(vehicle.angle)
+        self.drag = ca.Function("drag", [V], [0.5 * vehicle.air_density * vehicle.drag_area * V * ca.fabs(V)],
+                                ["V_x"], ["F_drag"])
+        """Aerodynamic drag on the hub [N], 0.5*rho*Cd*A*V_x*|V_x|."""
+        resist = tire.rolling_resistance(V, N) + self.drag(V) + m * GRAVITY * math.sin(vehicle.angle)
         self.hub_resistance = ca.Function("hub_resistance", [V, N], [resist], ["V_x", "N"], ["F_resist"])
         """Rolling resistance + drag + grade force on the hub [N], opposing forward motion."""
         F_req = (r * T / J + resist / m) / (1.0 / m + r**2 / J)
@@ -493,46 +529,23 @@ class QuarterCar(_PlantBuilder):
     def _resistances(self, s: dict[str, ca.SX]) -> ca.SX:
         return self.hub_resistance(s["V_x"], s["in_N"])
 
-    def _required_force(self, s, T_free, resist):
-        """F_req in closed form, F_c as a function of F_x, and the holding torque."""
-        p = self.tire.params
-        r, k, c = p.tire_radius, p.k_longitudinal, p.C_longitudinal
-        m = self.vehicle.mass
-        V, W, b = s["V_x"], s["Omega"], s["brake"]
-        if not self.compliance:
-            free = self.traction_force_required(V, T_free, s["in_N"])
-            F_req = ca.if_else(ca.fabs(b) < 0.5, resist, free)
-            return F_req, (lambda F: F), (lambda F, F_c: r * F)
-        if not self.inertia:
-            F_req = k * s["u"] + c * (r * W - V)
-            return F_req, (lambda F: F), (lambda F, F_c: r * F)
-        I = p.I_tire
-        F_c = k * s["u"] + c * r * (W - s["Omega_t"])
-        F_req = (r**2 * F_c / I + resist / m) / (r**2 / I + 1.0 / m)
-        return F_req, (lambda F: F_c), (lambda F, F_c_: r * F_c_)
+    def _rigid_required_force(self, s: dict[str, ca.SX], resist: ca.SX) -> ca.SX:
+        # with the brake holding the wheel the hub must stand still: F_req balances the resistances
+        free = self.traction_force_required(s["V_x"], s["T_free"], s["in_N"])
+        return ca.if_else(ca.fabs(s["brake"]) < 0.5, resist, free)
 
-    def _kinematics(self, eq: dict[str, ca.SX]) -> None:
-        p = self.tire.params
-        r, c = p.tire_radius, p.C_longitudinal
+    def _tread_required_force(self, s: dict[str, ca.SX], F_c: ca.SX, resist: ca.SX) -> ca.SX:
+        r, m, I = self.tire.params.tire_radius, self.vehicle.mass, self.tire.params.I_tire
+        return (r**2 * F_c / I + resist / m) / (r**2 / I + 1.0 / m)
+
+    def _axle(self, eq: dict[str, ca.SX]) -> None:
+        r = self.tire.params.tire_radius
         m, J = self.vehicle.mass, self.vehicle.wheel_inertia
-        V, W = eq["V_x"], eq["Omega"]
-        F_x, F_c, T_ax = eq["F_x"], eq["F_c"], eq["T_ax"]
-        eq["d_x"] = V
-        eq["d_V_x"] = (F_x - eq["resist"]) / m
-        eq["d_Omega"] = ca.if_else(eq["locked"], 0.0, (T_ax - r * F_c) / J)
-        du, W_t = self._tread(eq)
-        eq["dv_s"] = r * eq["d_Omega_t" if self.inertia else "d_Omega"] - eq["d_V_x"]
-        S, v_s = self.tire.slip(V, W_t)
-        eq["S"], eq["v_s"] = S, v_s
-        drag = 0.5 * self.vehicle.air_density * self.vehicle.drag_area * V * ca.fabs(V)
-        eq["d_W_axle"] = T_ax * W
-        eq["d_E_friction"] = F_x * v_s
-        eq["d_E_rolling"] = eq["F_rr"] * V
-        eq["d_E_drag"] = drag * V
-        eq["d_E_damper"] = c * du**2 if self.compliance else ca.SX(0.0)
-        eq["d_tire_mode"] = ca.SX(0.0)
-        eq["d_brake"] = ca.SX(0.0)
-        eq["T_hold"] = r * F_c  # the torque a locked brake supplies: J*dOmega/dt = 0
+        eq["d_V_x"] = (eq["F_x"] - eq["resist"]) / m
+        eq["d_Omega"] = ca.if_else(eq["locked"], 0.0, (eq["T_ax"] - r * eq["F_c"]) / J)
+
+    def _drag(self, V: ca.SX) -> ca.SX:
+        return self.drag(V)
 
     def _residuals(self, eq: dict[str, ca.SX]) -> ca.SX:
         p = self.tire.params
@@ -598,40 +611,22 @@ class TestRig(_PlantBuilder):
         self.torque_scale = self.force_scale * tire.params.tire_radius
         super().__init__(tire, distance_profiles=distance_profiles)
 
-    def _required_force(self, s, T_free, resist):
-        p = self.tire.params
-        r, k, c = p.tire_radius, p.k_longitudinal, p.C_longitudinal
-        V, W = s["V_x"], s["Omega"]
-        if not self.compliance:
-            return ca.SX(0.0), (lambda F: F), (lambda F, F_c: r * F)
-        if not self.inertia:
-            return k * s["u"] + c * (r * W - V), (lambda F: F), (lambda F, F_c: r * F)
-        F_c = k * s["u"] + c * r * (W - s["Omega_t"])
+    def _rigid_required_force(self, s: dict[str, ca.SX], resist: ca.SX) -> ca.SX:
+        return ca.SX(0.0)  # never used: a rigid tire on the rig cannot lock
+
+    def _tread_required_force(self, s: dict[str, ca.SX], F_c: ca.SX, resist: ca.SX) -> ca.SX:
         # traction holds r*Omega_t = V_x, so I*dV_x/dt / r^2 = F_c - F_x
-        F_req = F_c - p.I_tire * s["slope_V_x"] / r**2
-        return F_req, (lambda F: F_c), (lambda F, F_c_: r * F_c_)
+        p = self.tire.params
+        return F_c - p.I_tire * s["slope_V_x"] / p.tire_radius**2
 
     def _can_lock(self) -> bool:
         return self.compliance
 
-    def _kinematics(self, eq: dict[str, ca.SX]) -> None:
-        p = self.tire.params
-        r, c = p.tire_radius, p.C_longitudinal
-        V, W = eq["V_x"], eq["Omega"]
-        F_x, F_c = eq["F_x"], eq["F_c"]
-        eq["d_x"] = V
-        du, W_t = self._tread(eq)
-        eq["dv_s"] = r * (eq["d_Omega_t"] if self.inertia else eq["slope_Omega"]) - eq["slope_V_x"]
-        S, v_s = self.tire.slip(V, W_t)
-        eq["S"], eq["v_s"] = S, v_s
-        eq["d_W_axle"] = r * F_c * W
-        eq["d_E_friction"] = F_x * v_s
-        eq["d_E_rolling"] = eq["F_rr"] * V
-        eq["d_E_drag"] = ca.SX(0.0)
-        eq["d_E_damper"] = c * du**2 if self.compliance else ca.SX(0.0)
-        eq["d_tire_mode"] = ca.SX(0.0)
-        eq["d_brake"] = ca.SX(0.0)
-        eq["T_hold"] = r * F_c  # the rig holds the axle: brake state 0 throughout
+    def _axle(self, eq: dict[str, ca.SX]) -> None:
+        eq["d_V_x"], eq["d_Omega"] = eq["slope_V_x"], eq["slope_Omega"]  # prescribed by the rig
+
+    def _drag(self, V: ca.SX) -> ca.SX:
+        return ca.SX(0.0)
 
     def _residuals(self, eq: dict[str, ca.SX]) -> ca.SX:
         F_x = eq["F_x"]
