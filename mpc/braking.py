@@ -81,7 +81,7 @@ import numpy as np
 from tiremodel import GRAVITY, Tire
 from tiremodel.errors import ParameterError, ScenarioError, SolverError
 from tiremodel.profiles import Basis, Profile
-from tiremodel.results import RESULT_COLUMNS, SimulationResult
+from tiremodel.results import EXTRA_COLUMNS, RESULT_COLUMNS, SimulationResult
 from tiremodel.scenario import Scenario
 from tiremodel.units import Kind, to_si
 
@@ -110,7 +110,7 @@ IPOPT_OPTIONS: dict[str, Any] = {"print_level": 0, "sb": "yes", "tol": 1e-8, "ma
 
 ACCEPTED_STATUS = ("Solve_Succeeded", "Solved_To_Acceptable_Level")
 
-SIGNALS = RESULT_COLUMNS + ("v_s", "F_s", "F_k")
+SIGNALS = RESULT_COLUMNS + tuple(c for c in EXTRA_COLUMNS if c != "brake")
 """The columns of TRAJ.csv: those of ``simulate`` (without the brake state, which the smooth model has not)."""
 
 

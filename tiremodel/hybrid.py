@@ -36,7 +36,7 @@ from .options import FrictionModel, InitialTractionState
 from .parameters import TireParameters
 from .plants import BAND_HYSTERESIS, FROZEN, Guard, PlantModel
 from .profiles import Basis, Profile
-from .results import Event, SimulationResult
+from .results import EXTRA_COLUMNS, RESULT_COLUMNS, Event, SimulationResult
 
 __all__ = ["SolverOptions", "InitialState", "ModeMachine", "HybridSimulator", "public_mode"]
 
@@ -645,13 +645,18 @@ class HybridSimulator:
             if stopped:
                 return X, row, True
             X, Z = xf[:, -1], zf[:, -1]
-            if machine.run.stop is not None:
-                return X, row, True
             pos = stops[i + n - 1]
             i += n
             X = machine.settle(pos, X, U)
             Z = np.asarray(self.model.z_guess(pos, X, U)).ravel()
         return X, row, False
+
+    def _call(self, n: int, events: bool, X: np.ndarray, Z: np.ndarray, U: np.ndarray, pos: float,
+              h: float) -> tuple[np.ndarray, np.ndarray]:
+        """One IDAS call over ``n`` steps of length ``h`` from segment time ``pos``: X and Z after each."""
+        out = self.integrator(n, events)(x0=X, z0=Z, p=[pos, h], u=np.tile(U, (n, 1)).T)
+        self._calls += 1
+        return np.asarray(out["xf"]).reshape(self.nx, n), np.asarray(out["zf"]).reshape(2, n)
 
     def _advance(self, X: np.ndarray, Z: np.ndarray, U: np.ndarray, pos: float, h: float, n: int,
                  depth: int = 0) -> tuple[np.ndarray, np.ndarray]:
@@ -664,37 +669,29 @@ class HybridSimulator:
         """
         run = self.machine.run
         saved = (len(run.events), run.stop, run.error)
+
+        def forget() -> None:  # the events of an attempt whose result is not used
+            if run.fatal is not None:
+                raise run.fatal
+            del run.events[saved[0]:]
+            run.stop, run.error = saved[1], saved[2]
+
         if n >= self.options.dense_split and depth == 0:
             # every output row costs IDAS's event machinery a DAE and a derivative evaluation: first
             # cross the whole stretch with events and one output; if no guard crossed zero, the rows
             # come from the same DAE without indicators, else the stretch is redone with them
             before = run.transitions
             try:
-                self.integrator(1)(x0=X, z0=Z, p=[pos, h * n], u=U)
-                self._calls += 1
-                quiet = run.transitions == before
+                self._call(1, True, X, Z, U, pos, h * n)
+                if run.transitions == before:
+                    return self._call(n, False, X, Z, U, pos, h)
             except RuntimeError:
-                if run.fatal is not None:
-                    raise run.fatal from None
-                quiet = False
-            if quiet:
-                try:
-                    out = self.integrator(n, events=False)(x0=X, z0=Z, p=[pos, h], u=np.tile(U, (n, 1)).T)
-                    self._calls += 1
-                    return np.asarray(out["xf"]).reshape(self.nx, n), np.asarray(out["zf"]).reshape(2, n)
-                except RuntimeError:
-                    pass
-            del run.events[saved[0]:]
-            run.stop, run.error = saved[1], saved[2]
+                pass
+            forget()
         try:
-            out = self.integrator(n)(x0=X, z0=Z, p=[pos, h], u=np.tile(U, (n, 1)).T)
-            self._calls += 1
-            return np.asarray(out["xf"]).reshape(self.nx, n), np.asarray(out["zf"]).reshape(2, n)
+            return self._call(n, True, X, Z, U, pos, h)
         except RuntimeError as exc:
-            if run.fatal is not None:
-                raise run.fatal from None
-            del run.events[saved[0]:]
-            run.stop, run.error = saved[1], saved[2]
+            forget()
             if depth >= 6:
                 t_fail = run.t_segment + pos
                 text = str(exc).strip().splitlines()
@@ -743,14 +740,9 @@ class HybridSimulator:
         sig["E_stored"] = stored
         if "V_x" not in names:
             sig["V_x"], sig["Omega"] = vals["V_x"], vals["Omega"]
-        columns = list(("t", "x", "V_x", "Omega", "S", "F_x", "F_rr", "N", "mu_s", "mu_k", "mode", "T"))
-        if "u" in names:
-            columns.append("u")
-        if "Omega_t" in names:
-            columns.append("Omega_t")
-        else:
+        columns = list(RESULT_COLUMNS) + [c for c in ("u", "Omega_t") if c in names] + list(EXTRA_COLUMNS)
+        if "Omega_t" not in names:
             sig.pop("Omega_t", None)
-        columns += ["v_s", "F_s", "F_k", "brake"]
         diagnostics = {"corrected_rows": int(np.sum(vals.get("corrected", np.zeros(0)) > 0.5))}
         stats = {
             "integrator_calls": calls,
