@@ -49,19 +49,19 @@ def linearize(model: SmoothQuarterCar, op: OperatingPoint) -> control.StateSpace
         Continuous-time, with named states, input and outputs.
     """
     r = model.tire.params.tire_radius
-    m, J = model.vehicle.mass, model.vehicle.wheel_inertia
     X = ca.SX.sym("X", 2)
     T = ca.SX.sym("T")
     f = model.ode(X, T, op.N, list(op.M))
-    W = (op.V_x + op.v_s) / r
-    x_op = [op.V_x, W]
-    # the torque that keeps v_s steady: r*dOmega/dt = dV_x/dt
-    F = float(model.smooth_force(op.V_x, W, op.N, list(op.M)))
-    resist = float(model.hub_resistance(op.V_x, op.N))
-    T_op = r * F + J / r * (F - resist) / m
+    x_op = [op.V_x, (op.V_x + op.v_s) / r]
+    # the torque that keeps v_s steady, from the model itself: d v_s/dt is affine in T
+    dv_dX = ca.jacobian(model.slip_velocity(X), X)  # v_s = r*Omega - V_x, from the tire's own slip
+    C = np.asarray(ca.Function("slip_row", [X], [dv_dX])(x_op))
+    slip_rate = ca.Function("slip_rate", [X, T], [ca.mtimes(dv_dX, f)])
+    at0, at1 = (float(slip_rate(x_op, torque)) for torque in (0.0, 1.0))
+    T_op = -at0 / (at1 - at0)
     jac = ca.Function("smooth_jacobians", [X, T], [ca.jacobian(f, X), ca.jacobian(f, T)])
     A, B = (np.asarray(v) for v in jac(x_op, T_op))
-    C = np.array([[-1.0, r], [1.0, 0.0]])
+    C = np.vstack([C, [1.0, 0.0]])
     D = np.zeros((2, 1))
     return control.ss(A, B, C, D, states=["V_x", "Omega"], inputs=["T"], outputs=["v_s", "V_x"],
                       name="smooth_quarter_car")
