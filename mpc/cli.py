@@ -40,6 +40,7 @@ from typing import Any
 import numpy as np
 
 from tiremodel import GRAVITY, FrictionModel
+from tiremodel.cli import add_debug_flag, in_file, print_warnings
 from tiremodel.errors import ParameterError, ScenarioError, SolverError, TireModelError
 from tiremodel.scenario import Scenario, load_scenario, parse_scenario, with_override
 from tiremodel.units import Kind, to_si
@@ -61,7 +62,7 @@ def add_commands(subparsers: argparse._SubParsersAction) -> None:
     op.add_argument("file")
     op.add_argument("--out", required=True, help="TRAJ.csv; the summary goes to TRAJ.summary.json")
     op.add_argument("--plot", help="figure file (PNG, PDF, SVG)")
-    op.add_argument("--debug", action="store_true", default=argparse.SUPPRESS, help="show tracebacks")
+    add_debug_flag(op)
     op.set_defaults(func=_cmd_optimize)
     sp = subparsers.add_parser("study", help="solve the optimal control problem over a grid of scenario values")
     sp.add_argument("file")
@@ -70,7 +71,7 @@ def add_commands(subparsers: argparse._SubParsersAction) -> None:
     sp.add_argument("--out", required=True, help="TABLE.csv, one row per case")
     sp.add_argument("--plot", help="figure file: stopping distance against friction, with the ideal and "
                                    "locked-wheel curves")
-    sp.add_argument("--debug", action="store_true", default=argparse.SUPPRESS, help="show tracebacks")
+    add_debug_flag(sp)
     sp.set_defaults(func=_cmd_study)
 
 
@@ -78,12 +79,6 @@ def add_commands(subparsers: argparse._SubParsersAction) -> None:
 def summary_path(out: Path) -> Path:
     """TRAJ.summary.json beside TRAJ.csv."""
     return out.with_name(out.stem + ".summary.json")
-
-
-def _in_file(err: TireModelError, file: str) -> TireModelError:
-    if not str(err).startswith(file):
-        err.args = (f"{file}: {err}",)
-    return err
 
 
 def _figures(s: dict[str, Any]) -> str:
@@ -95,14 +90,14 @@ def _figures(s: dict[str, Any]) -> str:
 def _cmd_optimize(args: argparse.Namespace) -> int:
     out = Path(args.out)
     scn = load_scenario(args.file)
-    _warn(scn)
+    print_warnings(scn)
     try:
         problem = BrakingProblem(scn)
         for note in problem.notes:
             print(f"warning: {note}", file=sys.stderr)
         sol = problem.solve()
     except TireModelError as err:
-        raise _in_file(err, scn.file) from None
+        raise in_file(err, scn.file) from None
     sol.result().write_csv(out)
     path = summary_path(out)
     path.write_text(json.dumps(sol.summary, indent=2) + "\n")
@@ -116,11 +111,6 @@ def _cmd_optimize(args: argparse.Namespace) -> int:
           f"({s['wall_time_s']:.2f} s in all), {s['intervals']} intervals, discretisation error "
           f"{s['discretisation_error_estimate']:.1e}; {len(sol.signals['t'])} rows to {out}, summary {path}")
     return 0
-
-
-def _warn(scn: Scenario) -> None:
-    for note in scn.warnings:
-        print(f"warning: {note}", file=sys.stderr)
 
 
 # -- study ------------------------------------------------------------------------------------
@@ -407,7 +397,7 @@ def _label(key: str, value: Any) -> str:
 
 def _cmd_study(args: argparse.Namespace) -> int:
     scn = load_scenario(args.file)
-    _warn(scn)
+    print_warnings(scn)
     grid = parse_grid(args.grid, scn.file)
     ratio = follows_static(scn, grid)
     if ratio is not None:

@@ -34,14 +34,31 @@ def _controller_summary_path(out: Path) -> Path:
     return out.with_name(out.stem + ".controller.json")
 
 
+def in_file(err: TireModelError, file: str) -> TireModelError:
+    """``err`` with its message prefixed by the file it is about (once)."""
+    if not str(err).startswith(str(file)):
+        err.args = (f"{file}: {err}",)
+    return err
+
+
+def print_warnings(scn: Scenario) -> None:
+    """The scenario's warnings (ignored parameters, ...) on stderr, one line each."""
+    for note in scn.warnings:
+        print(f"warning: {note}", file=sys.stderr)
+
+
+def add_debug_flag(parser: argparse.ArgumentParser) -> None:
+    """``--debug`` on a subcommand, not overriding the top-level one."""
+    parser.add_argument("--debug", action="store_true", default=argparse.SUPPRESS, help="show tracebacks")
+
+
 def run_scenario(scn: Scenario, *, optimize: bool = False) -> tuple[SimulationResult, dict[str, Any] | None]:
     """Simulate a scenario, open loop or with its controller; return the result and the controller summary.
 
     With ``optimize`` and an ``[optimal_control]`` section, solve the optimal
     control problem instead and return its trajectory and summary.
     """
-    for note in scn.warnings:
-        print(f"warning: {note}", file=sys.stderr)
+    print_warnings(scn)
     parse_expectations(scn.expect, scn.file)
     if optimize and scn.optimal_control:
         from mpc.braking import solve_scenario
@@ -71,8 +88,8 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
     try:
         result, summary = run_scenario(scn)
     except TireModelError as err:
-        text = str(err) if str(err).startswith(scn.file) else f"{scn.file}: {err}"
-        err.args = (text + _write_partial(err, out),)
+        in_file(err, scn.file)
+        err.args = (str(err) + _write_partial(err, out),)
         raise
     result.write_csv(out)
     if args.events:
@@ -123,7 +140,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
             result, summary = run_scenario(scn, optimize=True)
         except TireModelError as err:
             code = EXIT_SOLVER if isinstance(err, SolverError) else EXIT_BAD_INPUT
-            msg = str(err) if str(err).startswith(str(file)) else f"{file}: {err}"
+            msg = str(in_file(err, str(file)))
             print(f"ERROR {msg}")
             rows.append({"file": str(file), "status": "error", "message": msg})
             worst = max(worst, code)
@@ -160,12 +177,12 @@ def _parser() -> argparse.ArgumentParser:
     sp.add_argument("--out", required=True, help="RESULT.csv")
     sp.add_argument("--events", help="EVENTS.csv: one row per mode change")
     sp.add_argument("--plot", help="figure file (PNG, PDF, SVG)")
-    sp.add_argument("--debug", action="store_true", default=argparse.SUPPRESS, help="show tracebacks")
+    add_debug_flag(sp)
     sp.set_defaults(func=_cmd_simulate)
     rp = sub.add_parser("run", help="run every scenario under the paths and check its [expect]")
     rp.add_argument("paths", nargs="+")
     rp.add_argument("--report", help="directory for each scenario's results and report.json")
-    rp.add_argument("--debug", action="store_true", default=argparse.SUPPRESS, help="show tracebacks")
+    add_debug_flag(rp)
     rp.set_defaults(func=_cmd_run)
     try:
         from mpc.cli import add_commands
