@@ -82,8 +82,8 @@ from tiremodel import GRAVITY, Tire
 from tiremodel.errors import ParameterError, ScenarioError, SolverError
 from tiremodel.profiles import Basis, Profile
 from tiremodel.results import EXTRA_COLUMNS, RESULT_COLUMNS, SimulationResult
-from tiremodel.scenario import Scenario
-from tiremodel.units import Kind, to_si
+from tiremodel.scenario import Scenario, read_section
+from tiremodel.units import Kind
 
 from .smooth import SmoothingWidths, SmoothQuarterCar
 
@@ -147,30 +147,13 @@ class BrakingConfig:
         if scn.vehicle is None:
             raise ScenarioError("optimal_control: optimal braking needs the quarter car ([vehicle]), not the test rig",
                                 scn.file, "optimal_control")
-        values: dict[str, Any] = {}
-        for key, value in raw.items():
-            name = f"optimal_control.{key}"
-            kind = OPTIMAL_CONTROL_KEYS.get(key)
-            if kind is None:
-                raise ScenarioError(f"{name}: unknown key; allowed: {', '.join(OPTIMAL_CONTROL_KEYS)}", scn.file, name)
-            if kind is str or kind is int:
-                if isinstance(value, bool) or not isinstance(value, kind):
-                    noun = "a string" if kind is str else "a whole number"
-                    raise ScenarioError(f"{name}: {value!r} must be {noun}", scn.file, name)
-                values[key] = value
-            else:
-                try:
-                    values[key] = to_si(value, kind, name)  # type: ignore[arg-type]
-                except ParameterError as exc:
-                    raise ScenarioError(f"{name}: {value!r} {exc.rule}", scn.file, name) from None
+        values = read_section(raw, "optimal_control", OPTIMAL_CONTROL_KEYS, scn.file)
         if "max_brake_torque" not in values:
             raise ScenarioError("optimal_control.max_brake_torque: is required (a torque, such as \"2000 N*m\")",
                                 scn.file, "optimal_control.max_brake_torque")
-        v_tol = scn.tire.v_traction_threshold
-        rise = values.pop("smoothing_rise", 0.1 * v_tol)
-        decay = values.pop("smoothing_decay", 0.2 * v_tol)
+        rise, decay = values.pop("smoothing_rise", None), values.pop("smoothing_decay", None)
         try:
-            return cls(widths=SmoothingWidths(rise, decay), **values)
+            return cls(widths=SmoothingWidths.for_tire(scn.tire, rise, decay), **values)
         except ParameterError as exc:
             key = {"rise": "smoothing_rise", "decay": "smoothing_decay"}.get(exc.name, exc.name)
             raise ScenarioError(f"optimal_control.{key}: {exc.value!r} {exc.rule}", scn.file,

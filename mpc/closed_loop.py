@@ -19,8 +19,8 @@ from tiremodel.errors import ParameterError, ScenarioError
 from tiremodel.profiles import Basis
 from tiremodel.results import SimulationResult
 from tiremodel.runner import build_simulator, quiet_casadi
-from tiremodel.scenario import Scenario
-from tiremodel.units import Kind, to_si
+from tiremodel.scenario import Scenario, read_section
+from tiremodel.units import Kind
 
 from .linear import OperatingPoint, PISlipController, design_pi, linearize
 from .smooth import SmoothingWidths, SmoothQuarterCar
@@ -44,31 +44,6 @@ CONTROLLER_KEYS: dict[str, dict[str, Kind | type]] = {
 """The keys each controller type takes in ``[controller]``, with the kind of their values."""
 
 
-def _read(section: Mapping[str, Any], ctype: str, file: str) -> dict[str, Any]:
-    allowed = CONTROLLER_KEYS[ctype]
-    out: dict[str, Any] = {}
-    for key, raw in section.items():
-        name = f"controller.{key}"
-        kind = allowed.get(key)
-        if kind is None:
-            raise ScenarioError(f"{name}: unknown key for type = \"{ctype}\"; allowed: {', '.join(allowed)}", file,
-                                name)
-        if kind is str:
-            if not isinstance(raw, str):
-                raise ScenarioError(f"{name}: {raw!r} must be a string", file, name)
-            out[key] = raw
-        elif kind is int:
-            if isinstance(raw, bool) or not isinstance(raw, int):
-                raise ScenarioError(f"{name}: {raw!r} must be a whole number", file, name)
-            out[key] = raw
-        else:
-            try:
-                out[key] = to_si(raw, kind, name)  # type: ignore[arg-type]
-            except ParameterError as exc:
-                raise ScenarioError(f"{name}: {raw!r} {exc.rule}", file, name) from None
-    return out
-
-
 def build_controller(scn: Scenario) -> tuple[Callable[..., float], float, str]:
     """The scenario's controller, its sample time [s] and a line describing its design.
 
@@ -80,12 +55,11 @@ def build_controller(scn: Scenario) -> tuple[Callable[..., float], float, str]:
     ctype = scn.controller_type
     if scn.vehicle is None:
         raise ScenarioError("controller.type: a controller needs the quarter car, not the test rig", scn.file)
-    cfg = _read(scn.controller, ctype, scn.file)
+    cfg = read_section(scn.controller, "controller", CONTROLLER_KEYS[ctype], scn.file, f" for type = \"{ctype}\"")
     tire = Tire(scn.tire)
     sample_time = cfg.get("sample_time", 0.01)
     try:
-        v_tol = scn.tire.v_traction_threshold
-        widths = SmoothingWidths(cfg.get("smoothing_rise", 0.1 * v_tol), cfg.get("smoothing_decay", 0.2 * v_tol))
+        widths = SmoothingWidths.for_tire(scn.tire, cfg.get("smoothing_rise"), cfg.get("smoothing_decay"))
         if ctype == "mpc":
             config = MPCConfig(
                 horizon=cfg.get("horizon", 20), sample_time=sample_time,

@@ -25,7 +25,7 @@ from dataclasses import dataclass
 
 import casadi as ca
 
-from tiremodel import QuarterCar, Tire, VehicleParameters
+from tiremodel import QuarterCar, Tire, TireParameters, VehicleParameters
 from tiremodel.errors import ParameterError
 
 __all__ = ["SmoothingWidths", "SmoothQuarterCar"]
@@ -58,6 +58,13 @@ class SmoothingWidths:
             value = getattr(self, name)
             if not (math.isfinite(value) and value > 0):
                 raise ParameterError(name, value, "must be > 0 [m/s]")
+
+    @classmethod
+    def for_tire(cls, params: TireParameters, rise: float | None = None,
+                 decay: float | None = None) -> SmoothingWidths:
+        """The widths a scenario uses: given ones, else 0.1 and 0.2 times the tire's v_traction_threshold."""
+        v_tol = params.v_traction_threshold
+        return cls(0.1 * v_tol if rise is None else rise, 0.2 * v_tol if decay is None else decay)
 
     def slip_at(self, fraction: float) -> float:
         """Slip velocity [m/s] at which the rising branch reaches ``fraction`` of F_s (decay neglected)."""

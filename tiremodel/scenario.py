@@ -28,7 +28,7 @@ from .plants import VehicleParameters
 from .profiles import Basis, Profile, ProfileInterpolation
 from .units import Kind, to_si, vector_to_si
 
-__all__ = ["Scenario", "load_scenario", "parse_scenario", "with_override"]
+__all__ = ["Scenario", "load_scenario", "parse_scenario", "read_section", "with_override"]
 
 SECTIONS: dict[str, tuple[str, ...] | None] = {
     "name": None,
@@ -148,6 +148,37 @@ def with_override(data: Mapping[str, Any], key: str, value: Any, file: str = "")
     if not isinstance(out[section], dict):
         raise ScenarioError(f"grid key {key!r}: {section} is not a table", file, key)
     out[section][name] = value
+    return out
+
+
+def read_section(section: Mapping[str, Any], name: str, kinds: Mapping[str, Kind | type], file: str,
+                 qualifier: str = "") -> dict[str, Any]:
+    """Check a section whose keys each have a kind: a unit kind (converted to SI), ``str`` or ``int``.
+
+    Used by the sections that their readers define (``[controller]``, ``[optimal_control]``).
+
+    Raises
+    ------
+    ScenarioError
+        Naming ``name.KEY``: an unknown key (``qualifier`` says for what), a
+        value of the wrong type or unit.
+    """
+    out: dict[str, Any] = {}
+    for key, raw in section.items():
+        dotted = f"{name}.{key}"
+        kind = kinds.get(key)
+        if kind is None:
+            raise ScenarioError(f"{dotted}: unknown key{qualifier}; allowed: {', '.join(kinds)}", file, dotted)
+        if kind is str or kind is int:
+            if isinstance(raw, bool) or not isinstance(raw, kind):
+                noun = "a string" if kind is str else "a whole number"
+                raise ScenarioError(f"{dotted}: {raw!r} must be {noun}", file, dotted)
+            out[key] = raw
+        else:
+            try:
+                out[key] = to_si(raw, kind, dotted)  # type: ignore[arg-type]
+            except ParameterError as exc:
+                raise ScenarioError(f"{dotted}: {raw!r} {exc.rule}", file, dotted) from None
     return out
 
 
