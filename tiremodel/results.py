@@ -104,13 +104,12 @@ class SimulationResult:
     def write_csv(self, path: str | Path) -> None:
         """Write RESULT.csv: a header, one row per output time, SI units."""
         cols = list(self.columns)
+        # each column to text at once: integers for the discrete states, the shortest exact repr otherwise
+        text = [list(map(str, np.asarray(self.signals[c]).astype(int).tolist())) if c in ("mode", "brake")
+                else list(map(repr, np.asarray(self.signals[c], dtype=float).tolist())) for c in cols]
         with open(path, "w", newline="") as fh:
-            w = csv.writer(fh)
-            w.writerow(cols)
-            data = np.column_stack([self.signals[c] for c in cols])
-            ints = {cols.index(c) for c in ("mode", "brake") if c in cols}
-            for row in data:
-                w.writerow([str(int(v)) if i in ints else repr(float(v)) for i, v in enumerate(row)])
+            fh.write(",".join(cols) + "\r\n")  # the csv module's (RFC 4180) line ends, as EVENTS.csv
+            fh.writelines(",".join(row) + "\r\n" for row in zip(*text))
 
     def write_events_csv(self, path: str | Path) -> None:
         """Write EVENTS.csv: ``t, from_mode, to_mode, reason``, one row per mode change."""
