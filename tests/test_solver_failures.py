@@ -5,10 +5,11 @@ from __future__ import annotations
 import pytest
 
 from quarter_car import N, TRACTION, VEHICLE
+import numpy as np
+
 from tiremodel import HybridSimulator, InitialState, Profile, QuarterCar, SolverError, Tire, TireParameters
-
-pytestmark = pytest.mark.filterwarnings("ignore:Event support is experimental")
-
+from tiremodel.hybrid import MAX_RETRY_DEPTH
+from tiremodel.modes import Transition
 
 def _sim() -> HybridSimulator:
     tp = TireParameters(initial_traction_state=TRACTION)
@@ -20,10 +21,11 @@ def test_a_mode_machine_that_cannot_settle_is_a_solver_error(monkeypatch):
     # With transitions that change nothing, the machine can never settle: that must be
     # reported with the time, not looped over or ignored.
     sim = _sim()
-    monkeypatch.setattr(sim.machine, "_apply", lambda k, t, X, U: X)
-    with pytest.raises(SolverError, match=r"t = 0 s: the mode machine did not settle"):
+    monkeypatch.setattr(sim.machine, "_handlers", {k: (lambda log, t, X, U, spec: X) for k in Transition})
+    with pytest.raises(SolverError, match=r"t = 0 s: the mode machine did not settle .*breakaway") as err:
         sim.run(InitialState(speed=10.0), {"T": Profile.constant(5000.0), "N": Profile.constant(N)},
                 t_end=0.1, dt_out=0.01)
+    assert err.value.partial_result.success is False
 
 
 def test_an_idas_failure_names_the_time_and_keeps_the_rows_before(monkeypatch):
@@ -31,17 +33,20 @@ def test_an_idas_failure_names_the_time_and_keeps_the_rows_before(monkeypatch):
     inputs = {"T": Profile((0.0, 0.05), (0.0, 100.0)), "N": Profile.constant(N)}
     real = sim.integrator
 
-    def failing(n: int, events: bool = True):
-        F = real(n, events)
-        if sim.machine.run.t_segment < 0.05:
-            return F
+    def failing(n: int):
+        F = real(n)
 
         def call(**kw):
-            raise RuntimeError("IDASolve returned IDA_CONV_FAIL")
+            if np.asarray(kw["u"])[0, 0] == 100.0:  # the segment after the torque's step at 0.05 s
+                raise RuntimeError("IDASolve returned IDA_CONV_FAIL")
+            return F(**kw)
         return call
 
     monkeypatch.setattr(sim, "integrator", failing)
-    with pytest.raises(SolverError, match=r"t = 0\.05 s: IDAS failed: IDASolve returned IDA_CONV_FAIL") as err:
+    with pytest.raises(SolverError, match=r"^t = 0\.05 s: IDAS failed: IDASolve returned IDA_CONV_FAIL$") as err:
         sim.run(InitialState(speed=10.0), inputs, t_end=0.1, dt_out=0.01)
     partial = err.value.partial_result
     assert partial is not None and partial.t[-1] == pytest.approx(0.05)  # every row computed: up to the failing segment
+    assert partial.success is False and "IDA_CONV_FAIL" in partial.message
+    # the stretch was retried step by step, then the step in halves, each failure counted
+    assert partial.stats["failed_calls"] == 1 + MAX_RETRY_DEPTH

@@ -18,6 +18,7 @@ __all__ = [
     "ExtrapolationError",
     "InconsistentStateError",
     "SolverError",
+    "RunInterrupted",
 ]
 
 
@@ -143,3 +144,21 @@ def spell(value: Any) -> str:
     if isinstance(value, bool):
         return "true" if value else "false"
     return repr(value)
+
+
+class RunInterrupted(TireModelError):
+    """A run stopped by the user (Ctrl-C); the rows computed so far are its ``partial_result``.
+
+    Parameters
+    ----------
+    message : str
+    time : float, optional
+        Simulation time reached [s].
+    """
+
+    def __init__(self, message: str, time: float | None = None) -> None:
+        self.time = time
+        super().__init__(message)
+
+    def __reduce__(self) -> tuple[Any, ...]:
+        return (type(self), (str(self), self.time))

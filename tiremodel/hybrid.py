@@ -1,23 +1,35 @@
-"""The hybrid simulator: the stick/slip mode machine on CasADi's IDAS with events.
+"""The hybrid simulator: the plant's DAE on CasADi's IDAS, switched by the mode table's guards.
 
 How a run goes (tire-model.md, sections 6 and 11):
 
 1. The time axis is cut into segments at every breakpoint of an input profile
-   over time (and, in closed loop, at every controller sample). Within a
-   segment every input is ``value + slope * (t - t_start)``, exact for linear
-   and held profiles.
-2. At the start of each segment the guards are evaluated here, so that a guard
-   an input jump violates switches the mode at that instant (IDAS would not fire
-   an indicator that is already negative).
-3. Each segment is integrated by IDAS on the output grid. The discrete state
-   (tire mode code, brake state) is carried in X; the plant's guards are the
-   DAE's zero-crossing indicators; when one crosses zero, IDAS calls the
-   transition function, which is :meth:`ModeMachine.settle` — the same code
-   that runs at segment starts — and continues from the state it returns.
-4. The outputs are evaluated on the grid from the plant's ``outputs`` function.
+   over time, every controller sample, and every time a normal-force profile
+   crosses ``F_vertical_threshold``. Within a segment every input is
+   ``offset + slope * t`` (or ``* x`` for a profile over distance, whose
+   breakpoints are guards of their own), so the DAE is smooth.
+2. At the start of each segment the mode machine settles the state: a guard
+   that an input jump crossed switches the mode at that instant.
+3. IDAS integrates the DAE without event handling over a stretch of
+   detection points (the output grid, subdivided so that no two points are
+   more than ``SolverOptions.check_step`` apart). Every guard of the mode
+   table is evaluated at every point. At the first point where one is crossed,
+   the crossing is bracketed between that point and the one before and
+   located by regula falsi (Illinois) on IDAS's solution, integrating from the
+   left point; the state just past the crossing goes to the mode machine, and
+   IDAS restarts there.
+4. The outputs are evaluated on the grid from the plant's ``outputs`` function,
+   and the physical invariants are checked on every row
+   (:func:`tiremodel.invariants.check_invariants`).
 
-Integrators are built once per number of output steps and reused (time is
-scaled so that one integrator serves any step length); a run builds a handful.
+Why not CasADi's own events: in CasADi 3.8.2 the ``transition`` mechanism of
+``integrator`` locates a crossing only when it lies in IDAS's last internal
+step; otherwise it calls the transition at a point that is not a root (the
+first indicator of a toy problem fired at t = 0.457 for a root at 0.6), or
+fails with IDA_ILL_INPUT ("tout too far back"), and a second event after a
+transition in the same call fails likewise. A tire braked hard enters the
+traction band and reverses its slip within microseconds of each other, so both
+happen on real scenarios (issue 9: a missed reversal, held distance steps
+failing). The zero-crossing indicators are the same; the engine locates them.
 """
 
 from __future__ import annotations
@@ -31,22 +43,37 @@ from typing import Any
 import casadi as ca
 import numpy as np
 
-from .errors import ExtrapolationError, InconsistentStateError, SolverError, TireModelError
-from .options import FrictionModel, InitialTractionState
+from .errors import RunInterrupted, ScenarioError, SolverError, TireModelError
+from .invariants import check_invariants
+from .machine import EventLog, ModeMachine
+from .modes import Transition, public_mode
 from .parameters import TireParameters
-from .plants import BAND_HYSTERESIS, FROZEN, Guard, PlantModel
+from .plants import NO_BREAK, PlantModel
 from .profiles import Basis, Profile
-from .results import EXTRA_COLUMNS, RESULT_COLUMNS, Event, SimulationResult
+from .results import EXTRA_COLUMNS, RESULT_COLUMNS, SimulationResult
 
-__all__ = ["SolverOptions", "InitialState", "ModeMachine", "HybridSimulator", "public_mode"]
+__all__ = ["SolverOptions", "InitialState", "HybridSimulator", "public_mode", "PLAUSIBLE"]
+
+MAX_RETRY_DEPTH = 8
+"""A failed IDAS call is retried in smaller steps down to 2**-7 of its step before it is reported."""
 
 Controller = Callable[[float, dict[str, float]], float]
 """A sampled controller: (t [s], measurement) -> axle torque demand [N*m], held until the next sample."""
 
+PLAUSIBLE = {
+    "T": 1e6,  # N*m: a hundred times a truck's wheel torque
+    "N": 1e7,  # N: a thousand tonnes on one wheel
+    "V_x": 1e3,  # m/s: three times the speed of sound
+    "Omega": 1e4,  # rad/s: about 95 000 rpm
+    "mu_s": 1e3,
+    "mu_k": 1e3,
+}
+"""Largest magnitude of each input and initial speed the engine accepts (SI); beyond it a run is refused."""
+
 
 @dataclass(frozen=True)
 class SolverOptions:
-    """IDAS settings of the hybrid simulator.
+    """Settings of the hybrid simulator.
 
     Parameters
     ----------
@@ -54,25 +81,33 @@ class SolverOptions:
         Relative tolerance of IDAS.
     abstol_scale : float
         Factor on the per-state absolute tolerances of the plant.
-    max_events : int
-        Most events IDAS handles in one call.
     chunk : int
-        Most output steps integrated in one call.
+        Most detection points integrated in one IDAS call (a power of two).
+    check_step : float
+        Largest distance between two detection points [s]: the guards are
+        evaluated at least this often, whatever the output step.
     guard_tol : float
-        A guard (scaled to order one) counts as violated below ``-guard_tol``.
-    dense_split : int
-        A call of at least this many output steps is first crossed with events
-        and a single output; when no guard fired, its rows come from the
-        event-free integrator (several times cheaper per row). A large number
-        turns this off.
+        A guard (scaled to order one) counts as crossed below ``-guard_tol``.
+    time_tol : float
+        Width of the bracket in which a crossing is located [s].
+    max_events : int
+        Most located crossings in one run (a bound on the work any input can cause).
+    max_steps : int
+        Most IDAS internal steps in one call.
     """
 
     reltol: float = 1e-9
     abstol_scale: float = 1.0
-    max_events: int = 100000
     chunk: int = 1024
+    check_step: float = 1e-3
     guard_tol: float = 1e-9
-    dense_split: int = 16
+    time_tol: float = 1e-10
+    max_events: int = 200000
+    max_steps: int = 20000
+
+    def __post_init__(self) -> None:
+        if self.chunk < 1 or self.chunk & (self.chunk - 1):
+            raise ValueError("SolverOptions.chunk must be a power of two")
 
 
 @dataclass(frozen=True)
@@ -94,286 +129,37 @@ class InitialState:
     x: float = 0.0
 
 
-def public_mode(code: float) -> int:
-    """Tire mode as written to results: 0 traction, +1/-1 slipping by the sign of v_s."""
-    c = int(round(code))
-    return 0 if c == 0 else (1 if c > 0 else -1)
-
-
-def _sign(v: float) -> float:
-    return 1.0 if v >= 0 else -1.0
-
-
 @dataclass
-class _RunState:
-    """What the transition callback needs to know about the run in progress."""
+class _Run:
+    """The state of one simulation: buffers, event log, statistics and the current segment.
 
-    t_segment: float = 0.0
-    t0: float = 0.0
-    events: list[Event] = field(default_factory=list)
-    stop: tuple[float, np.ndarray] | None = None
-    error: TireModelError | None = None
-    transitions: int = 0
-    fatal: TireModelError | None = None  # an error that no retry can mend
-
-
-class ModeMachine:
-    """The transitions of tire-model.md, section 6, and of the friction brake.
-
-    ``settle`` is called at t0, at every input discontinuity and by IDAS at
-    every zero crossing; it applies the crossed guard's transition, then any
-    transition whose guard the new state violates, until none is violated.
+    A run lives only inside :meth:`HybridSimulator.run`, so one simulator can run
+    several scenarios one after another (or be called again from a controller).
     """
 
-    def __init__(self, model: PlantModel, params: TireParameters, options: SolverOptions) -> None:
-        self.model = model
-        self.params = params
-        self.options = options
-        self.i_mode = model.index("tire_mode")
-        self.i_brake = model.index("brake")
-        self.i_v = model.index("V_x") if "V_x" in model.state_names else None
-        self.i_w = model.index("Omega") if "Omega" in model.state_names else None
-        self.run: _RunState = _RunState()
-        self.table_range = (
-            (params.slip_vector[0], params.slip_vector[-1]) if params.friction_model is FrictionModel.TABLE
-            else (0.0, 0.0)
-        )
+    grid: np.ndarray
+    Xo: np.ndarray
+    Zo: np.ndarray
+    Uo: np.ndarray
+    To: np.ndarray
+    log: EventLog
+    wall: float
+    row: int = 0
+    stats: dict[str, int] = field(default_factory=lambda: {
+        "integrator_calls": 0, "failed_calls": 0, "crossings": 0, "location_calls": 0, "integrators_built": 0})
 
-    # -- numeric views of the plant's functions -------------------------------------------
-    def info(self, t: float, X: np.ndarray, U: np.ndarray) -> dict[str, float]:
-        out = self.model.info(t=t, X=X, U=U)
-        return {k: float(v) for k, v in out.items()}
-
-    def guards(self, t: float, X: np.ndarray, U: np.ndarray) -> np.ndarray:
-        return np.asarray(self.model.guards(t, X, U)).ravel()
-
-    def _record(self, t: float, kind: str, before: float, after: float, reason: str, lost: float = 0.0) -> None:
-        self.run.events.append(Event(t, kind, public_mode(before), public_mode(after), reason, lost))
-
-    # -- the transitions ------------------------------------------------------------------
-    def settle(self, t: float, X: np.ndarray, U: np.ndarray, forced: int | None = None) -> np.ndarray:
-        """Return the state after every transition due at segment time ``t``.
-
-        Parameters
-        ----------
-        t : float
-            Time since the start of the current segment [s].
-        X : numpy.ndarray
-            State before the transitions.
-        U : numpy.ndarray
-            The segment's inputs.
-        forced : int, optional
-            Index of the guard IDAS found crossing zero; its transition is
-            applied whatever its value now.
-        """
-        X = np.array(X, dtype=float).ravel()
-        n_tire_guards = Guard.FIRST_STEP
-        for _ in range(16):
-            if int(round(X[self.i_mode])) == FROZEN:
-                return X
-            if forced is not None:
-                k, forced = forced, None
-            else:
-                g = self.guards(t, X, U)[:n_tire_guards]
-                if self.run.t_segment + t > self.run.t0:
-                    g[Guard.STOP] -= 2 * self.options.guard_tol  # V_x = 0 exactly ends the run too
-                violated = np.flatnonzero(g < -self.options.guard_tol)
-                if violated.size == 0:
-                    return X
-                k = int(violated[0])
-            X = self._apply(k, t, X, U)
-        t_abs = self.run.t_segment + t
-        self.run.fatal = SolverError(
-            f"t = {t_abs:.6g} s: the mode machine did not settle after 16 transitions "
-            f"(mode {public_mode(X[self.i_mode])}, guards {np.round(self.guards(t, X, U), 6).tolist()})",
-            t_abs, "mode chattering")
-        raise self.run.fatal
-
-    def _apply(self, k: int, t: float, X: np.ndarray, U: np.ndarray) -> np.ndarray:
-        t_abs = self.run.t_segment + t
-        code = X[self.i_mode]
-        sigma = _sign(code)
-        info = self.info(t, X, U)
-        if k == Guard.TABLE:
-            self.run.error = ExtrapolationError(t_abs, info["S"], self.table_range)
-            return self._freeze(t_abs, X, "friction table left")
-        if k == Guard.STOP:
-            if t_abs > self.run.t0:
-                return self._freeze(t_abs, X, "stopped")
-            return X
-        if k in (Guard.BREAKAWAY, Guard.UNLOAD):
-            direction = _sign(info["F_req"])
-            X[self.i_mode] = 2 * direction
-            reason = "breakaway" if k == Guard.BREAKAWAY else "normal force below threshold"
-            self._record(t_abs, "mode", 0, direction, reason)
-            return X
-        if k == Guard.ENTER_BAND:
-            X[self.i_mode] = 2 * sigma
-            return self._try_lock(t, t_abs, X, U)
-        if k == Guard.LEAVE_BAND:
-            X[self.i_mode] = sigma
-            return X
-        if k == Guard.REVERSE:
-            locked = self._try_lock(t, t_abs, X, U)
-            if locked[self.i_mode] == 0:
-                return locked
-            new = self._slip_direction(t, X, U, prefer=-sigma)
-            if new is None or new == sigma:
-                return X
-            self._set_slip(t, X, U, new)
-            self._record(t_abs, "mode", sigma, new, "slip reversal")
-            return X
-        if k == Guard.LOCK:
-            return self._try_lock(t, t_abs, X, U)
-        if k == Guard.BRAKE_TURN:
-            return self._brake_stops_turning(t, t_abs, X, U, info)
-        if k == Guard.BRAKE_HOLD:
-            torque = info["T"]
-            direction = _sign(max(torque, 0.0) - info["T_hold"])
-            X[self.i_brake] = direction
-            self._record(t_abs, "brake", code, code, "brake releases")
-            return X
-        return X
-
-    def _slip_direction(self, t: float, X: np.ndarray, U: np.ndarray, prefer: float) -> float | None:
-        """The slip side whose slip velocity agrees with it, ``prefer`` first; None if neither does.
-
-        Without tread inertia and with compliance the tread's slip velocity
-        depends on the side's kinetic force, (F_req - sigma*F_k)/c, so a side can
-        contradict itself; then the tire can only stick.
-        """
-        trial = X.copy()
-        for sigma in (prefer, -prefer):
-            trial[self.i_mode] = 2 * sigma
-            info = self.info(t, trial, U)
-            # at v_s = 0 exactly the side is the one the slip moves into
-            moving = info["v_s"] if abs(info["v_s"]) > 1e-12 else info["dv_s"]
-            if sigma * moving >= 0:
-                return sigma
-        return None
-
-    def _set_slip(self, t: float, X: np.ndarray, U: np.ndarray, sigma: float) -> None:
-        """Put X in the slipping mode on side ``sigma``, inside or outside the band."""
-        X[self.i_mode] = 2 * sigma
-        if sigma * self.info(t, X, U)["v_s"] > self.params.v_traction_threshold:
-            X[self.i_mode] = sigma
-
-    def _try_lock(self, t: float, t_abs: float, X: np.ndarray, U: np.ndarray) -> np.ndarray:
-        """Lock the tire if it is inside the band and the static limit can hold it."""
-        if not self.model.can_lock:
-            return X
-        p = self.params
-        before = self.info(t, X, U)
-        if abs(before["v_s"]) > p.v_traction_threshold * (1 + BAND_HYSTERESIS):
-            return X
-        trial = X.copy()
-        trial[self.i_mode] = 0.0
-        trial = np.asarray(self.model.lock_reset(trial)).ravel()
-        after = self.info(t, trial, U)
-        if after["N_eff"] <= 0 or abs(after["F_req"]) > after["F_s"]:
-            return X
-        lost = float(self.model.stored_energy(X)) - float(self.model.stored_energy(trial))
-        self._record(t_abs, "mode", X[self.i_mode], 0, "lock", lost)
-        return trial
-
-    def _brake_stops_turning(
-        self, t: float, t_abs: float, X: np.ndarray, U: np.ndarray, info: dict[str, float]
-    ) -> np.ndarray:
-        """The wheel's rotation crosses zero: the brake holds it, or it turns the other way."""
-        b = X[self.i_brake]
-        torque = info["T"]
-        if torque < 0:
-            trial = X.copy()
-            trial[self.i_brake] = 0.0
-            trial = np.asarray(self.model.brake_lock(trial)).ravel()
-            hold = self.info(t, trial, U)["T_hold"]
-            if abs(hold) <= -torque:
-                self._record(t_abs, "brake", X[self.i_mode], X[self.i_mode], "brake locks wheel")
-                return trial
-        X[self.i_brake] = -b
-        return X
-
-    def _freeze(self, t_abs: float, X: np.ndarray, reason: str) -> np.ndarray:
-        self.run.stop = (t_abs, X.copy())
-        self._record(t_abs, "stop", X[self.i_mode], X[self.i_mode], reason)
-        X = X.copy()
-        X[self.i_mode] = FROZEN
-        return X
-
-    # -- the initial state ----------------------------------------------------------------
-    def initial(self, X: np.ndarray, U: np.ndarray) -> np.ndarray:
-        """Set the initial modes from ``initial_traction_state`` and settle them at t0."""
-        p = self.params
-        X = X.copy()
-        X[self.i_brake] = 0.0 if not self.model.has_brake else 1.0
-        if self.model.has_brake and self.i_w is not None:
-            X[self.i_brake] = -1.0 if X[self.i_w] < 0 else 1.0
-        X[self.i_mode] = 2.0
-        v_s = self.info(0.0, X, U)["v_kin"]
-        v_tol = p.v_traction_threshold
-        if p.initial_traction_state is InitialTractionState.TRACTION and self.model.can_lock:
-            if abs(v_s) > v_tol:
-                raise InconsistentStateError(
-                    f"tire.initial_traction_state = \"{p.initial_traction_state.value}\" but the initial slip velocity "
-                    f"r*Omega - V_x = {v_s:.6g} m/s exceeds v_traction_threshold = {v_tol:.6g} m/s; "
-                    f"set initial.wheel_speed = \"auto\" or start slipping"
-                )
-            X[self.i_mode] = 0.0
-            X = np.asarray(self.model.lock_reset(X)).ravel()
-        else:
-            sigma = self._slip_direction(0.0, X, U, prefer=_sign(v_s))
-            if sigma is None:  # no slip side is consistent: the tire sticks
-                X[self.i_mode] = 0.0
-                self._record(self.run.t0, "mode", _sign(v_s), 0, "lock")
-            else:
-                self._set_slip(0.0, X, U, sigma)
-                if abs(X[self.i_mode]) == 2:
-                    X = self._try_lock(0.0, self.run.t0, X, U)
-        if self.model.has_brake and self.i_w is not None and X[self.i_w] == 0.0 and self.info(0.0, X, U)["T"] < 0:
-            X = self._brake_stops_turning(0.0, self.run.t0, X, U, self.info(0.0, X, U))
-        return self.settle(0.0, X, U)
-
-
-class _Transition(ca.Callback):
-    """IDAS's transition function: hands the event to the mode machine."""
-
-    def __init__(self, machine: ModeMachine, nx: int, nu: int) -> None:
-        ca.Callback.__init__(self)
-        self.machine = machine
-        self.nx, self.nu = nx, nu
-        self.construct("tire_transition", {})
-
-    def get_n_in(self) -> int:
-        return 6
-
-    def get_n_out(self) -> int:
-        return 2
-
-    def get_name_in(self, i: int) -> str:
-        return ca.event_in()[i]
-
-    def get_name_out(self, i: int) -> str:
-        return ca.event_out()[i]
-
-    def get_sparsity_in(self, i: int) -> ca.Sparsity:
-        sizes = (1, 1, self.nx, 2, 2, self.nu)
-        return ca.Sparsity.dense(sizes[i], 1)
-
-    def get_sparsity_out(self, i: int) -> ca.Sparsity:
-        return ca.Sparsity.dense((self.nx, 2)[i], 1)
-
-    def eval(self, arg):  # noqa: ANN001, ANN201 - CasADi's signature
-        index, tau, X, _Z, P, U = arg
-        self.machine.run.transitions += 1
-        t = float(P[0]) + float(P[1]) * float(tau)
-        U = np.asarray(U).ravel()
-        X_plus = self.machine.settle(t, np.asarray(X).ravel(), U, forced=int(index))
-        Z_plus = self.machine.model.z_guess(t, X_plus, U)
-        return [ca.DM(X_plus), Z_plus]
+    def store(self, X: np.ndarray, Z: np.ndarray, U: np.ndarray, tau: np.ndarray, cols: np.ndarray) -> None:
+        """Append the points ``cols`` of a stretch (states as columns) as output rows."""
+        k = len(cols)
+        if k:
+            rows = slice(self.row, self.row + k)
+            self.Xo[:, rows], self.Zo[:, rows], self.To[rows] = X[:, cols], Z[:, cols], tau[cols]
+            self.Uo[:, rows] = U[:, None]
+            self.row += k
 
 
 class HybridSimulator:
-    """Simulates a plant's hybrid DAE with IDAS and zero-crossing events.
+    """Simulates a plant's hybrid DAE with IDAS, switched by the mode table's guards.
 
     Parameters
     ----------
@@ -398,67 +184,64 @@ class HybridSimulator:
         self.model = model
         self.params = params
         self.options = options or SolverOptions()
-        self.machine = ModeMachine(model, params, self.options)
+        self.machine = ModeMachine(model, params, self.options.guard_tol)
         self.nx = len(model.state_names)
-        self.nu = 2 * len(model.channels)
-        self._transition = _Transition(self.machine, self.nx, self.nu)
-        self._integrators: dict[tuple[int, bool], ca.Function] = {}
-        # every output and the stored energy stacked in one matrix, evaluated 1024 rows per call
+        self.nu = model.n_inputs
+        self._integrators: dict[int, ca.Function] = {}
+        # every output and the stored energy stacked in one matrix, evaluated on all rows at once
         ts, Xs, Zs, Us = ca.SX.sym("t"), ca.SX.sym("X", self.nx), ca.SX.sym("Z", 2), ca.SX.sym("U", self.nu)
-        stacked = ca.vertcat(*model.outputs(ts, Xs, Zs, Us), model.stored_energy(Xs))
         self._output_names = list(model.outputs.name_out()) + ["E_stored"]
-        self._mapped = ca.Function("stacked_outputs", [ts, Xs, Zs, Us], [stacked]).map(_BLOCK)
-        tau = ca.SX.sym("tau")
-        X = ca.SX.sym("X", self.nx)
-        Z = ca.SX.sym("Z", 2)
-        P = ca.SX.sym("P", 2)  # time offset in the segment [s], step length [s]
-        U = ca.SX.sym("U", self.nu)
-        t = P[0] + P[1] * tau
-        ode, alg = model.dae(t, X, Z, U)
-        self._dae = {"t": tau, "x": X, "z": Z, "p": P, "u": U, "ode": P[1] * ode, "alg": alg,
-                     "zero": model.guards(t, X, U)}
+        self._stacked = ca.Function("stacked_outputs", [ts, Xs, Zs, Us],
+                                    [ca.vertcat(*model.outputs(ts, Xs, Zs, Us), model.stored_energy(Xs))])
+        tau, P = ca.SX.sym("tau"), ca.SX.sym("P", 2)  # P: segment time at tau = 0 [s], step length [s]
+        ode, alg = model.dae(P[0] + P[1] * tau, Xs, Zs, Us)
+        self._dae = {"t": tau, "x": Xs, "z": Zs, "p": P, "u": Us, "ode": P[1] * ode, "alg": alg}
+        self._channel = {ch: k for k, ch in enumerate(model.channels)}
 
-    def integrator(self, n: int, events: bool = True) -> ca.Function:
-        """The IDAS integrator over ``n`` output steps (built on first use, then reused).
-
-        ``events=False`` gives the same DAE without its zero-crossing
-        indicators, for a stretch already known to have none.
-        """
-        F = self._integrators.get((n, events))
+    def integrator(self, n: int) -> ca.Function:
+        """The IDAS integrator over ``n`` equal steps (built on first use, then reused)."""
+        F = self._integrators.get(n)
         if F is None:
             opts: dict[str, Any] = {
                 "reltol": self.options.reltol,
                 "abstolv": list(np.concatenate([self.model.abstol, [1e-9, 1e-9]]) * self.options.abstol_scale),
-                "max_num_steps": 20000,
+                "max_num_steps": self.options.max_steps,
                 "calc_ic": True,
             }
-            dae = dict(self._dae)
-            if events:
-                opts.update(transition=self._transition, max_events=self.options.max_events)
-            else:
-                dae.pop("zero")
-            name = f"tire_idas_{n}" if events else f"tire_idas_{n}_plain"
-            F = ca.integrator(name, "idas", dae, 0.0, [float(k) for k in range(1, n + 1)], opts)
-            self._integrators[(n, events)] = F
+            F = ca.integrator(f"tire_idas_{n}", "idas", self._dae, 0.0, [float(k) for k in range(1, n + 1)], opts)
+            self._integrators[n] = F
         return F
 
     # -- inputs ---------------------------------------------------------------------------
-    def _inputs(self, inputs: Mapping[str, Profile], t: float, held_torque: float | None,
+    def _inputs(self, inputs: Mapping[str, Profile], t_abs: float, x: float, held_torque: float | None,
                 nudge: bool = True) -> np.ndarray:
+        """U for the piece of every input that starts at time ``t_abs`` and distance ``x``."""
         U = np.zeros(self.nu)
-        for k, ch in enumerate(self.model.channels):
+        x_next, x_prev = NO_BREAK, -NO_BREAK
+        for ch, k in self._channel.items():
             prof = inputs.get(ch)
-            if prof is None or prof.basis is Basis.DISTANCE:
+            if prof is None:
                 continue
-            U[2 * k], U[2 * k + 1] = prof.segment(t)
+            if prof.basis is Basis.DISTANCE:
+                value, slope = prof.segment(x)
+                U[2 * k], U[2 * k + 1] = value - slope * x, slope
+                bp = np.asarray(prof.breaks())
+                if bp.size:
+                    ahead, behind = bp[bp > x], bp[bp <= x]
+                    x_next = min(x_next, float(ahead[0])) if ahead.size else x_next
+                    x_prev = max(x_prev, float(behind[-1])) if behind.size else x_prev
+            else:
+                U[2 * k], U[2 * k + 1] = prof.segment(t_abs)
+        U[-2], U[-1] = x_next, x_prev
         if held_torque is not None:
-            k = self.model.channels.index("T")
+            k = self._channel["T"]
             U[2 * k], U[2 * k + 1] = held_torque, 0.0
         # a segment that starts where N crosses the engagement threshold starts on the side it heads
         # to, so that N_eff does not jump within IDAS's first step
-        k = self.model.channels.index("N")
+        k = self._channel["N"]
         thr = self.params.F_vertical_threshold
-        if nudge and U[2 * k + 1] != 0.0 and abs(U[2 * k] - thr) <= 1e-9 * thr:
+        if nudge and "N" not in self.model.distance_channels and U[2 * k + 1] != 0.0 \
+                and abs(U[2 * k] - thr) <= 1e-9 * thr:
             U[2 * k] = thr + math.copysign(1e-9 * thr, U[2 * k + 1])
         return U
 
@@ -480,6 +263,21 @@ class HybridSimulator:
             else:
                 X[names.index("Omega_t")] = inputs["Omega"].value(0.0) if "Omega" in inputs else 0.0
         return X
+
+    def _check_plausible(self, initial: InitialState, inputs: Mapping[str, Profile]) -> None:
+        """Refuse inputs and initial speeds no physical scenario has (they would only exhaust the solver)."""
+        checks: list[tuple[str, str, tuple[float, ...]]] = [
+            ("initial speed V_x", "V_x", (initial.speed,)),
+            ("initial wheel speed Omega", "Omega", (initial.wheel_speed or 0.0,))]
+        names = {"T": "torque demand T", "N": "normal force N", "mu_s": "mu_s", "mu_k": "mu_k",
+                 "V_x": "rig speed V_x", "Omega": "rig wheel speed Omega"}
+        checks += [(names.get(ch, ch), ch, prof.values) for ch, prof in inputs.items()]
+        for label, ch, values in checks:
+            bound = PLAUSIBLE.get(ch)
+            worst = max((abs(v) for v in values), default=0.0)
+            if bound is not None and worst > bound:
+                raise ScenarioError(f"{label} = {worst:.6g} (SI) is beyond the plausible range +/- {bound:g}; "
+                                    f"check its value and unit")
 
     # -- the run --------------------------------------------------------------------------
     def run(
@@ -517,27 +315,51 @@ class HybridSimulator:
         Raises
         ------
         ExtrapolationError
-            The slip left the friction table under Error extrapolation; the
-            partial result is attached as ``error.partial_result``.
+            The slip left the friction table under Error extrapolation.
         SolverError
-            IDAS failed; the partial result is attached likewise.
+            IDAS failed, the mode machine could not settle, the work bound was
+            reached, or a physical invariant was violated.
+        RunInterrupted
+            Ctrl-C.
+
+        Each carries what was computed up to it as ``error.partial_result``
+        (``success=False``, the reason as its message).
         """
-        if not (t_end > 0 and dt_out > 0):
-            raise ValueError("t_end and dt_out must be > 0")
-        wall = time.perf_counter()
-        machine = self.machine
-        machine.run = run = _RunState()
+        if not (t_end > 0 and dt_out > 0 and math.isfinite(t_end) and math.isfinite(dt_out)):
+            raise ValueError("t_end and dt_out must be finite and > 0")
+        self._check_plausible(initial, inputs)
         n_out = int(math.floor(t_end / dt_out + 1e-9))
         # output times to 12 significant digits: 0.3, not 0.30000000000000004
         grid = np.array([float(f"{k * dt_out:.12g}") for k in range(n_out + 1)])
         if grid[-1] < t_end - 1e-12:
             grid = np.append(grid, t_end)
-        n_rows = len(grid)
-        Xo = np.zeros((self.nx, n_rows))
-        Zo = np.zeros((2, n_rows))
-        Uo = np.zeros((self.nu, n_rows))
-        To = np.zeros(n_rows)  # time since the row's segment start
+        n = len(grid)
+        run = _Run(grid, np.zeros((self.nx, n)), np.zeros((2, n)), np.zeros((self.nu, n)), np.zeros(n),
+                   EventLog(), time.perf_counter())
+        try:
+            self._simulate(run, initial, inputs, t_end, controller, sample_time)
+        except (TireModelError, KeyboardInterrupt) as exc:
+            err = exc if isinstance(exc, TireModelError) else RunInterrupted(
+                f"interrupted at t = {run.log.t_segment:.6g} s", run.log.t_segment)
+            err.partial_result = self._result(run, False, str(err))
+            if err is exc:
+                raise
+            raise err from None
+        result = self._result(run, run.log.error is None, str(run.log.error or ""))
+        if run.log.error is not None:
+            run.log.error.partial_result = result
+            raise run.log.error
+        try:
+            check_invariants(result, self.params)
+        except SolverError as err:
+            result.success, result.message = False, str(err)
+            err.partial_result = result
+            raise
+        return result
 
+    def _simulate(self, run: _Run, initial: InitialState, inputs: Mapping[str, Profile], t_end: float,
+                  controller: Controller | None, sample_time: float | None) -> None:
+        grid, log = run.grid, run.log
         breaks = {0.0, t_end}
         for prof in inputs.values():
             if prof.basis is Basis.TIME:
@@ -554,188 +376,220 @@ class HybridSimulator:
         if self.model.stop_when_stopped and initial.speed <= 0.0 and len(grid) > 1:
             breaks.add(float(grid[1]))  # "the first t > 0 with V_x <= 0": look again after one output step
         bounds = sorted(breaks)
-
-        held: float | None = None
-        if controller is not None:
-            held = 0.0
+        i_x = self.model.index("x")
+        held: float | None = 0.0 if controller is not None else None
         X = self._x0(initial, inputs)
-        U = self._inputs(inputs, 0.0, held)
-        self._calls = 0
-        row = 0
-        stopped_at: int | None = None
-        try:
-            for s, (ta, tb) in enumerate(zip(bounds[:-1], bounds[1:])):
-                run.t_segment = ta
-                if controller is not None and _is_sample(ta, sample_time):
-                    held = float(controller(ta, self.measure(X, U)))
-                    if not math.isfinite(held):
-                        raise SolverError(f"t = {ta:.6g} s: the controller returned a torque of {held}", ta)
-                U = self._inputs(inputs, ta, held)
-                X = machine.initial(X, U) if s == 0 else machine.settle(0.0, X, U)
-                if run.stop is not None:
-                    stopped_at = row
-                    break
+        log.inputs_at = lambda tau, Xs: self._inputs(inputs, log.t_segment + tau, float(Xs[i_x]), held)
+        i_stop = self.machine.index(Transition.STOP)
+        for s, (ta, tb) in enumerate(zip(bounds[:-1], bounds[1:])):
+            log.t_segment = ta
+            # a run that starts at rest or backwards is judged stopped only from its first output step on
+            log.disarmed = frozenset({i_stop}) if s == 0 and i_stop is not None and initial.speed <= 0 else frozenset()
+            if controller is not None and _is_sample(ta, sample_time):
+                held = float(controller(ta, self.measure(X, self._inputs(inputs, ta, X[i_x], held))))
+                if not math.isfinite(held):
+                    raise SolverError(f"t = {ta:.6g} s: the controller returned a torque of {held}", ta)
+            U = self._inputs(inputs, ta, X[i_x], held)
+            X, U = self.machine.initial(log, X, U) if s == 0 else self.machine.settle(log, 0.0, X, U)
+            if log.stop is not None:
+                self._store_stop(run, U)
+                return
+            # the points of this segment: output rows in (ta, tb) (tb itself at the end of the run),
+            # subdivided so that the guards are looked at every check_step at least
+            if run.row < len(grid) and abs(grid[run.row] - ta) <= 1e-9:
                 # a row at the segment's start shows the state after the input's step (right-continuous)
-                if row < n_rows and abs(grid[row] - ta) <= 1e-9:
-                    U_row = self._inputs(inputs, ta, held, nudge=False)
-                    Xo[:, row], Uo[:, row], To[row] = X, U_row, 0.0
-                    Zo[:, row] = np.asarray(self.model.z_guess(0.0, X, U_row)).ravel()
-                    row += 1
-                # output rows inside (ta, tb), and tb itself at the end of the run
-                end = tb + 1e-12 if s == len(bounds) - 2 else tb - 1e-9
-                last = int(np.searchsorted(grid, end, side="right"))
-                stops = [grid[i] - ta for i in range(row, last)]
-                if not stops or abs(stops[-1] - (tb - ta)) > 1e-12:
-                    stops.append(tb - ta)
-                X, row, done = self._integrate(X, U, stops, grid, row, last, Xo, Zo, Uo, To)
-                if done:
-                    stopped_at = row
-                    break
-        except TireModelError as err:
-            err.partial_result = self._result(grid[:row], Xo[:, :row], Zo[:, :row], Uo[:, :row], To[:row],
-                                              run, self._calls, wall, False, str(err))
-            raise
-        if stopped_at is not None and run.stop is not None:
-            t_stop, X_stop = run.stop
-            U = Uo[:, max(row - 1, 0)]
-            i = min(row, n_rows - 1)
-            grid = grid.copy()
-            grid[i], Xo[:, i], Uo[:, i] = t_stop, X_stop, U
-            To[i] = t_stop - run.t_segment
-            Zo[:, i] = np.asarray(self.model.z_guess(To[i], X_stop, U)).ravel()
-            row = i + 1
-        result = self._result(grid[:row], Xo[:, :row], Zo[:, :row], Uo[:, :row], To[:row], run, self._calls, wall,
-                              True, "")
-        if run.error is not None:
-            run.error.partial_result = result
-            raise run.error
-        return result
+                U_row = self._inputs(inputs, ta, X[i_x], held, nudge=False)
+                U_row[-2:] = U[-2:]
+                run.store(X[:, None], np.asarray(self.model.z_guess(0.0, X, U_row)), U_row, np.zeros(1),
+                          np.zeros(1, dtype=int))
+            end = tb + 1e-12 if s == len(bounds) - 2 else tb - 1e-9
+            last = int(np.searchsorted(grid, end, side="right"))
+            points, is_row = self._points(grid[run.row:last] - ta, tb - ta)
+            X = self._integrate(run, X, U, points, is_row)
+            if log.stop is not None:
+                return
 
-    def _integrate(self, X, U, stops, grid, row, last, Xo, Zo, Uo, To):
-        """Integrate one segment through the offsets ``stops`` [s since segment start]."""
-        machine = self.machine
+    def _points(self, rows: np.ndarray, length: float) -> tuple[np.ndarray, np.ndarray]:
+        """Detection points of a segment [s since its start] and which of them are output rows."""
+        pts = list(rows)
+        if not pts or abs(pts[-1] - length) > 1e-12:
+            pts.append(length)
+        flags = [True] * len(rows) + [False] * (len(pts) - len(rows))
+        out: list[float] = []
+        out_rows: list[bool] = []
+        prev = 0.0
+        cs = self.options.check_step
+        for p, f in zip(pts, flags):
+            k = max(1, int(math.ceil((p - prev) / cs - 1e-9)))
+            out.extend(prev + (p - prev) * j / k for j in range(1, k))
+            out_rows.extend([False] * (k - 1))
+            out.append(p)
+            out_rows.append(f)
+            prev = p
+        return np.asarray(out), np.asarray(out_rows, dtype=bool)
+
+    def _integrate(self, run: _Run, X: np.ndarray, U: np.ndarray, points: np.ndarray,
+                   is_row: np.ndarray) -> np.ndarray:
+        """Integrate one segment through ``points``, handling every guard crossing on the way."""
+        log, machine = run.log, self.machine
         pos = 0.0
-        i = 0
         Z = np.asarray(self.model.z_guess(0.0, X, U)).ravel()
-        while i < len(stops):
-            # a run of equal steps from here, up to ``chunk``
-            h = stops[i] - pos
-            n = 1
-            while (i + n < len(stops) and n < self.options.chunk
-                   and abs((stops[i + n] - stops[i + n - 1]) - h) <= 1e-9 * max(h, 1e-12)):
-                n += 1
-            xf, zf = self._advance(X, Z, U, pos, h, n)
-            # the steps of this call that are output rows: those on the grid, before any stop
-            offs = np.asarray(stops[i : i + n])
-            t_abs = machine.run.t_segment + offs
-            k = min(n, last - row)
-            on_grid = np.zeros(n, dtype=bool)
-            if k > 0:
-                on_grid[:k] = np.abs(grid[row : row + k] - t_abs[:k]) <= 1e-9
-                on_grid[:k] &= np.cumprod(on_grid[:k]).astype(bool)
-            stopped = machine.run.stop is not None
-            if stopped:
-                on_grid &= t_abs < machine.run.stop[0] - 1e-12
-            j = np.flatnonzero(on_grid)
-            if j.size:
-                rows = slice(row, row + j.size)
-                Xo[:, rows], Zo[:, rows], To[rows] = xf[:, j], zf[:, j], offs[j]
-                Uo[:, rows] = U[:, None]
-                row += j.size
-            if stopped:
-                return X, row, True
-            X, Z = xf[:, -1], zf[:, -1]
-            pos = stops[i + n - 1]
-            i += n
-            X = machine.settle(pos, X, U)
+        i = 0
+        while i < len(points):
+            h = points[i] - pos
+            if h <= 1e-13 * max(1.0, abs(pos)):  # a crossing located on a point: the point shows the new state
+                run.store(X[:, None], Z[:, None], U, np.array([pos]), np.flatnonzero(is_row[i:i + 1]))
+                i += 1
+                continue
+            n = self._equal_steps(points, i, pos, h)
+            xs, zs = self._call(run, n, X, Z, U, pos, h)
+            taus = pos + h * np.arange(1, n + 1)
+            taus[-1] = points[i + n - 1]
+            G = np.asarray(machine.guards(taus[None, :], xs, U))
+            if log.disarmed:
+                G[list(log.disarmed), :] = 1.0
+            bad = np.flatnonzero((G < -self.options.guard_tol).any(axis=0))
+            j = int(bad[0]) if bad.size else n
+            run.store(xs, zs, U, taus, np.flatnonzero(is_row[i:i + j]))
+            if j == n:
+                X, Z, pos = xs[:, -1], zs[:, -1], points[i + n - 1]
+                i += n
+                continue
+            # a guard crossed between point j - 1 (or pos) and point j: locate it, settle, restart there
+            left = (pos, X, Z) if j == 0 else (taus[j - 1], xs[:, j - 1], zs[:, j - 1])
+            pos, X = self._locate(run, left, taus[j], xs[:, j], U)
+            i += j
+            run.stats["crossings"] += 1
+            if run.stats["crossings"] > self.options.max_events:
+                t_abs = log.t_segment + pos
+                raise SolverError(f"t = {t_abs:.6g} s: more than {self.options.max_events} guard crossings in one "
+                                  f"run; the inputs make the tire chatter", t_abs, "too many events")
+            X, U = machine.settle(log, pos, X, U)
+            if log.stop is not None:
+                self._store_stop(run, U)
+                return X
             Z = np.asarray(self.model.z_guess(pos, X, U)).ravel()
-        return X, row, False
+        return X
 
-    def _call(self, n: int, events: bool, X: np.ndarray, Z: np.ndarray, U: np.ndarray, pos: float,
-              h: float) -> tuple[np.ndarray, np.ndarray]:
-        """One IDAS call over ``n`` steps of length ``h`` from segment time ``pos``: X and Z after each."""
-        out = self.integrator(n, events)(x0=X, z0=Z, p=[pos, h], u=np.tile(U, (n, 1)).T)
-        self._calls += 1
-        return np.asarray(out["xf"]).reshape(self.nx, n), np.asarray(out["zf"]).reshape(2, n)
+    def _equal_steps(self, points: np.ndarray, i: int, pos: float, h: float) -> int:
+        """How many points from ``i`` on are ``h`` apart, rounded down to a power of two (up to ``chunk``)."""
+        n = 1
+        limit = min(self.options.chunk, len(points) - i)
+        while n < limit and abs((points[i + n] - points[i + n - 1]) - h) <= 1e-9 * h:
+            n += 1
+        return 1 << (n.bit_length() - 1)
 
-    def _advance(self, X: np.ndarray, Z: np.ndarray, U: np.ndarray, pos: float, h: float, n: int,
-                 depth: int = 0) -> tuple[np.ndarray, np.ndarray]:
-        """States after each of ``n`` steps of length ``h`` from segment time ``pos``.
+    def _locate(self, run: _Run, left: tuple[float, np.ndarray, np.ndarray], t_right: float, X_right: np.ndarray,
+                U: np.ndarray) -> tuple[float, np.ndarray]:
+        """The first guard crossing in (left, t_right]: its time and the state just past it.
 
-        CasADi's event location can fail when a second event follows a
-        transition within one solver step ("tout too far back"). Then the
-        interval is retried in shorter calls, the events of the failed attempt
-        forgotten; between calls the guards are settled here, as at any restart.
+        Regula falsi (Illinois) on the smallest guard, each trial state integrated
+        by IDAS from the left point; the bracket always keeps a crossed right end,
+        so the state returned has crossed.
         """
-        run = self.machine.run
-        saved = (len(run.events), run.stop, run.error)
+        tol = self.options.guard_tol
+        ta, Xa, Za = left
+        guards = self.machine.guards
+        watched = [i for i in range(len(self.machine.specs)) if i not in run.log.disarmed]
 
-        def forget() -> None:  # the events of an attempt whose result is not used
-            if run.fatal is not None:
-                raise run.fatal
-            del run.events[saved[0]:]
-            run.stop, run.error = saved[1], saved[2]
+        def f(X: np.ndarray, tau: float) -> float:
+            return float(np.min(np.asarray(guards(tau, X, U)).ravel()[watched])) + tol
 
-        if n >= self.options.dense_split and depth == 0:
-            # every output row costs IDAS's event machinery a DAE and a derivative evaluation: first
-            # cross the whole stretch with events and one output; if no guard crossed zero, the rows
-            # come from the same DAE without indicators, else the stretch is redone with them
-            before = run.transitions
-            try:
-                self._call(1, True, X, Z, U, pos, h * n)
-                if run.transitions == before:
-                    return self._call(n, False, X, Z, U, pos, h)
-            except RuntimeError:
-                pass
-            forget()
+        fa, tb, fb, Xb = f(Xa, ta), t_right, f(X_right, t_right), X_right
+        if fa < 0:  # the left point has crossed already (only at a restart on an input jump): it is the event
+            return ta, Xa
+        kept = 0  # +1 / -1: the right / left end was kept last time (Illinois halves a twice-kept end's value)
+        for _ in range(80):
+            if tb - ta <= self.options.time_tol * max(1.0, abs(run.log.t_segment + tb)):
+                break
+            tm = tb - fb * (tb - ta) / (fb - fa) if fb != fa else 0.5 * (ta + tb)
+            tm = min(max(tm, ta + 0.01 * (tb - ta)), tb - 0.01 * (tb - ta))
+            xs, _ = self._call(run, 1, left[1], left[2], U, left[0], tm - left[0], location=True)
+            fm = f(xs[:, 0], tm)
+            if fm < 0:
+                tb, fb, Xb = tm, fm, xs[:, 0]
+                fa = fa / 2 if kept == -1 else fa
+                kept = -1
+            else:
+                ta, fa = tm, fm
+                fb = fb / 2 if kept == 1 else fb
+                kept = 1
+        return tb, Xb
+
+    def _call(self, run: _Run, n: int, X: np.ndarray, Z: np.ndarray, U: np.ndarray, pos: float, h: float,
+              location: bool = False, depth: int = 0) -> tuple[np.ndarray, np.ndarray]:
+        """One IDAS call over ``n`` steps of length ``h`` from segment time ``pos``: X and Z after each.
+
+        A failed call of several steps is redone step by step, and a failed
+        single step in halves, at most ``MAX_RETRY_DEPTH`` deep; every failed
+        attempt is counted in the run's statistics, and the last is reported.
+        """
         try:
-            return self._call(n, True, X, Z, U, pos, h)
+            built = len(self._integrators)
+            F = self.integrator(n)
+            run.stats["integrators_built"] += len(self._integrators) - built
+            out = F(x0=X, z0=Z, p=[pos, h], u=np.tile(U, (n, 1)).T)
+            run.stats["location_calls" if location else "integrator_calls"] += 1
+            return np.asarray(out["xf"]).reshape(self.nx, n), np.asarray(out["zf"]).reshape(2, n)
         except RuntimeError as exc:
-            forget()
-            if depth >= 6:
-                t_fail = run.t_segment + pos
-                text = str(exc).strip().splitlines()
-                msg = text[-1] if text else "IDAS failed"
+            run.stats["failed_calls"] += 1
+            if depth >= MAX_RETRY_DEPTH:
+                t_fail = run.log.t_segment + pos
+                lines = [ln.strip() for ln in str(exc).strip().splitlines() if ln.strip()]
+                msg = lines[-1] if lines else "IDAS failed"
                 raise SolverError(f"t = {t_fail:.6g} s: IDAS failed: {msg}", t_fail, msg) from None
-        # retry: one step at a time, or a single step in 4 parts
-        parts, length = (n, h) if n > 1 else (4, h / 4)
-        xf = np.zeros((self.nx, parts))
-        zf = np.zeros((2, parts))
+        parts, length = (n, h) if n > 1 else (2, h / 2)
+        xs, zs = np.zeros((self.nx, parts)), np.zeros((2, parts))
         for j in range(parts):
-            if j:
-                X = self.machine.settle(pos, X, U)
-                Z = np.asarray(self.model.z_guess(pos, X, U)).ravel()
-            xs, zs = self._advance(X, Z, U, pos, length, 1, depth + 1)
-            X, Z = xs[:, -1], zs[:, -1]
-            xf[:, j], zf[:, j] = X, Z
+            xj, zj = self._call(run, 1, X, Z, U, pos, length, location, depth + 1)
+            X, Z = xj[:, 0], zj[:, 0]
+            xs[:, j], zs[:, j] = X, Z
             pos += length
-        return (xf, zf) if n > 1 else (xf[:, -1:], zf[:, -1:])
+        return (xs, zs) if n > 1 else (xs[:, -1:], zs[:, -1:])
+
+    def _store_stop(self, run: _Run, U: np.ndarray) -> None:
+        """The last row at the instant the run ended (the stop, or the error stop)."""
+        assert run.log.stop is not None
+        t_stop, X_stop = run.log.stop
+        i = min(run.row, len(run.grid) - 1)
+        if i < run.row:  # the grid is full: the stop replaces the last row
+            run.row -= 1
+        run.grid = run.grid.copy()
+        run.grid[i] = t_stop
+        tau = t_stop - run.log.t_segment
+        run.store(X_stop[:, None], np.asarray(self.model.z_guess(tau, X_stop, U)), U, np.array([tau]),
+                  np.zeros(1, dtype=int))
 
     def measure(self, X: np.ndarray, U: np.ndarray) -> dict[str, float]:
-        """What a sampled controller reads: the state by name and the current inputs."""
+        """What a sampled controller can be given: the state by name, ``a_x`` and the current inputs.
+
+        ``a_x`` is the hub's acceleration dV_x/dt [m/s^2] in the current mode
+        (the quarter car's own equations). The inputs are the plant's channels
+        (the road included): a controller that may not know the road is given
+        only what :mod:`mpc` lets it see.
+        """
         m = {name: float(v) for name, v in zip(self.model.state_names, X)}
-        m.update({ch: float(U[2 * k]) for k, ch in enumerate(self.model.channels)})
+        m.update({ch: float(U[2 * k]) for k, ch in enumerate(self.model.channels)
+                  if ch not in self.model.distance_channels})
+        info = self.machine.info(0.0, X, U)
+        for ch in self.model.distance_channels:
+            m[ch] = float(U[2 * self._channel[ch]] + U[2 * self._channel[ch] + 1] * info["x"])
+        m["a_x"] = info["a_x"]
         return m
 
-    def _result(self, t, Xo, Zo, Uo, To, run, calls, wall, success, message) -> SimulationResult:
-        n = len(t)
+    def _result(self, run: _Run, success: bool, message: str) -> SimulationResult:
+        n = run.row
         names = self.model.state_names
-        sig: dict[str, np.ndarray] = {"t": np.asarray(t, dtype=float)}
-        table = np.zeros((len(self._output_names), n))
-        for a in range(0, n, _BLOCK):
-            b = min(n, a + _BLOCK)
-            pad = _BLOCK - (b - a)
-            cols = [np.pad(np.atleast_2d(arr[..., a:b]), [(0, 0), (0, pad)], mode="edge")
-                    for arr in (To, Xo, Zo, Uo)]
-            table[:, a:b] = self._mapped(*cols).full()[:, : b - a]
-        vals = dict(zip(self._output_names, table))
+        Xo, Zo, Uo, To = run.Xo[:, :n], run.Zo[:, :n], run.Uo[:, :n], run.To[:n]
+        sig: dict[str, np.ndarray] = {"t": np.asarray(run.grid[:n], dtype=float)}
+        table = np.asarray(self._stacked(To[None, :], Xo, Zo, Uo)) if n else np.zeros((len(self._output_names), 0))
+        vals = dict(zip(self._output_names, table.reshape(len(self._output_names), n)))
         stored = vals.pop("E_stored")
-        for k, v in vals.items():
-            sig[k] = v
+        sig.update(vals)
         for name in names:
             if name not in ("tire_mode", "brake"):
                 sig[name] = Xo[names.index(name)].copy()
-        sig["mode"] = np.sign(np.rint(Xo[names.index("tire_mode")])).astype(int)
+        sig["mode"] = np.array([public_mode(c) for c in Xo[names.index("tire_mode")]], dtype=int)
         sig["brake"] = np.rint(Xo[names.index("brake")]).astype(int)
         sig["E_stored"] = stored
         if "V_x" not in names:
@@ -744,17 +598,10 @@ class HybridSimulator:
         if "Omega_t" not in names:
             sig.pop("Omega_t", None)
         diagnostics = {"corrected_rows": int(np.sum(vals.get("corrected", np.zeros(0)) > 0.5))}
-        stats = {
-            "integrator_calls": calls,
-            "events": len(run.events),
-            "integrators_built": len(self._integrators),
-            "wall_time_s": time.perf_counter() - wall,
-        }
-        return SimulationResult(sig, list(run.events), stats, success, message, diagnostics, tuple(columns))
-
-
-_BLOCK = 1024
-"""Output rows evaluated per call of the mapped output functions."""
+        stats: dict[str, Any] = dict(run.stats)
+        stats["events"] = len(run.log.events)
+        stats["wall_time_s"] = time.perf_counter() - run.wall
+        return SimulationResult(sig, list(run.log.events), stats, success, message, diagnostics, tuple(columns))
 
 
 def _is_sample(t: float, sample_time: float | None) -> bool:

@@ -8,18 +8,22 @@ tire-model.md, sections 3, 6 and 8, as named CasADi functions of
   with the discrete state (tire mode code, brake state) carried as states of
   zero derivative so that IDAS's event transitions can change them;
 - ``Z``: the algebraic states, the road force F_x [kN] and the axle torque T [kN*m];
-- ``U``: the inputs of the segment, each channel as a value and a slope,
-  ``[T, dT/dt, N, dN/dt, mu_s, dmu_s/dt, mu_k, dmu_k/dt]``.
+- ``U``: the inputs of the current piece, each channel as an offset and a
+  slope, ``[T, dT/dt, N, dN/dt, mu_s, dmu_s/dt, mu_k, dmu_k/dt]``, then the
+  distances of the profile breakpoints ahead and behind, ``[x_next, x_prev]``.
+  A channel over time is ``U[2k] + U[2k+1] * t``; a channel given over distance
+  is ``U[2k] + U[2k+1] * x`` (its slope per metre): within a piece every input
+  is smooth, so IDAS never integrates across a step.
 
 The hybrid engine (:mod:`tiremodel.hybrid`) never writes an equation: it calls
-these functions. The guards are closed-form functions of t, X and U (never of
-Z, which IDAS cannot take in an event indicator) and are positive while the
-mode holds.
+these functions. The quantities the mode table (:mod:`tiremodel.modes`) builds
+its guards from are the outputs of ``info``, closed-form functions of t, X and
+U (the traction force the guards need is written in closed form, never taken
+from Z).
 
-Tire mode codes (a refinement of :class:`~tiremodel.options.Mode`):
-``0`` traction; ``+1``/``-1`` slipping outside the traction tolerance band on
-the side v_s > 0 / v_s < 0; ``+2``/``-2`` slipping inside the band;
-``FROZEN`` after a run has ended (all derivatives zero).
+The discrete states are carried in X as states of zero derivative:
+``tire_mode`` (a :class:`~tiremodel.modes.TireMode` code) and ``brake`` (a
+:class:`~tiremodel.modes.BrakeState` code).
 """
 
 from __future__ import annotations
@@ -36,12 +40,8 @@ from .profiles import Profile
 from .tire import Tire
 
 __all__ = [
-    "BAND_HYSTERESIS",
-    "FORCE_HYSTERESIS",
     "GRAVITY",
-    "FROZEN",
     "CHANNELS",
-    "Guard",
     "VehicleParameters",
     "PlantModel",
     "QuarterCar",
@@ -51,38 +51,14 @@ __all__ = [
 GRAVITY = 9.80665
 """Standard gravity [m/s^2]."""
 
-FROZEN = 9
-"""Tire mode code of a run that has ended (stopped, or stopped by an error)."""
-
 CHANNELS = ("T", "N", "mu_s", "mu_k")
 """Input channels of a quarter car, in the order of ``U``; the rig has ``V_x`` and ``Omega`` too."""
 
+N_DISTANCE = 2
+"""Entries of U after the channels: the next and the previous breakpoint of the profiles over distance [m]."""
 
-class Guard:
-    """Indices of the zero-crossing indicators (all positive while the mode holds)."""
-
-    UNLOAD = 0  # traction: N - F_vertical_threshold
-    BREAKAWAY = 1  # traction: F_s - |F_req|
-    ENTER_BAND = 2  # slipping outside the band: sigma*v_s - v_tol
-    LEAVE_BAND = 3  # slipping inside the band: (1 + BAND_HYSTERESIS)*v_tol - sigma*v_s
-    REVERSE = 4  # slipping inside the band: sigma*v_s
-    LOCK = 5  # slipping inside the band: |F_req| - (1 - FORCE_HYSTERESIS)*F_s
-    TABLE = 6  # slipping, extrapolation Error: distance of S to the table's ends
-    BRAKE_TURN = 7  # wheel turning in direction b: b*Omega
-    BRAKE_HOLD = 8  # brake holding: |T| - |T_hold| under a brake demand
-    STOP = 9  # stop_when = "stopped": V_x
-    FIRST_STEP = 10  # then one per breakpoint of a profile over distance: x_k - x (IDAS restarts there)
-
-
-BAND_HYSTERESIS = 1e-3
-"""The band is left at (1 + this)*v_traction_threshold and entered at v_traction_threshold.
-
-IDAS locates a crossing to within a small error; without the gap, a state
-found just past the band's edge would both enter and leave it, and the guard
-that should fire next would start out negative, which IDAS never fires."""
-
-FORCE_HYSTERESIS = 1e-6
-"""A slipping tire locks once |F_req| <= (1 - this)*F_s and breaks away at |F_req| > F_s (same reason)."""
+NO_BREAK = 1e30
+"""x_next / -x_prev when there is no breakpoint ahead / behind [m]."""
 
 
 @dataclass(frozen=True)
@@ -141,13 +117,13 @@ class PlantModel:
     state_names : tuple of str
         Names of the entries of X (SI units).
     channels : tuple of str
-        Input channels; U holds a value and a slope for each.
+        Input channels; U holds an offset and a slope for each, then ``[x_next, x_prev]``.
+    distance_channels : tuple of str
+        The channels given over distance (their U entries are per metre of x).
     dae : casadi.Function
         (t, X, Z, U) -> (ode, alg).
-    guards : casadi.Function
-        (t, X, U) -> g, positive while the mode holds (see :class:`Guard`).
     info : casadi.Function
-        (t, X, U) -> the closed-form quantities the mode machine decides with.
+        (t, X, U) -> the closed-form quantities the mode table decides with (named outputs).
     outputs : casadi.Function
         (t, X, Z, U) -> the named output signals.
     lock_reset : casadi.Function
@@ -162,13 +138,16 @@ class PlantModel:
         Absolute tolerance per state.
     force_scale, torque_scale : float
         Scales of Z [N per unit, N*m per unit].
+    capabilities : frozenset of str
+        What the plant has, for the guards that need it: ``"brake"``, ``"lock"``,
+        ``"table_error"``, ``"stop"``, ``"distance"``.
     """
 
     name: str
     state_names: tuple[str, ...]
     channels: tuple[str, ...]
+    distance_channels: tuple[str, ...]
     dae: ca.Function
-    guards: ca.Function
     info: ca.Function
     outputs: ca.Function
     lock_reset: ca.Function
@@ -178,9 +157,27 @@ class PlantModel:
     abstol: np.ndarray
     force_scale: float
     torque_scale: float
-    has_brake: bool = True
-    can_lock: bool = True
-    stop_when_stopped: bool = False
+    capabilities: frozenset[str] = frozenset()
+
+    @property
+    def has_brake(self) -> bool:
+        """True for a plant with the friction brake (the quarter car)."""
+        return "brake" in self.capabilities
+
+    @property
+    def can_lock(self) -> bool:
+        """True when the tire can lock into traction (not a rigid tire on the rig)."""
+        return "lock" in self.capabilities
+
+    @property
+    def stop_when_stopped(self) -> bool:
+        """True when the run ends at the first t > 0 with V_x <= 0."""
+        return "stop" in self.capabilities
+
+    @property
+    def n_inputs(self) -> int:
+        """Length of U."""
+        return 2 * len(self.channels) + N_DISTANCE
 
     def index(self, name: str) -> int:
         """Position of state ``name`` in X."""
@@ -220,20 +217,23 @@ class _PlantBuilder:
             names.append("u")
         if self.inertia:
             names.append("Omega_t")
-        names += ["W_axle", "E_friction", "E_rolling", "E_drag", "E_damper", "tire_mode", "brake"]
+        names += ["W_axle"] + (["W_hub"] if self.rig else [])
+        names += ["E_friction", "E_rolling", "E_drag", "E_damper", "tire_mode", "brake"]
         self.state_names = tuple(names)
         self.channels = CHANNELS + (("V_x", "Omega") if self.rig else ())
-        self.distance_breaks = tuple(sorted({b for prof in self.distance_profiles.values() for b in prof.breaks()}))
 
     # -- helpers --------------------------------------------------------------------------
     def _unpack(self, t: ca.SX, X: ca.SX, U: ca.SX) -> dict[str, ca.SX]:
         s = {name: X[i] for i, name in enumerate(self.state_names)}
         for k, ch in enumerate(self.channels):
-            s["in_" + ch] = U[2 * k] + U[2 * k + 1] * t
-            s["slope_" + ch] = U[2 * k + 1]
-        for ch, prof in self.distance_profiles.items():
-            s["in_" + ch] = prof.symbolic(s["x"])
-            s["slope_" + ch] = ca.SX(0.0)
+            if ch in self.distance_profiles:  # the piece of a profile over distance: offset + slope * x
+                s["in_" + ch] = U[2 * k] + U[2 * k + 1] * s["x"]
+                s["slope_" + ch] = ca.SX(0.0)  # only a rig's prescribed V_x/Omega slopes are used
+            else:
+                s["in_" + ch] = U[2 * k] + U[2 * k + 1] * t
+                s["slope_" + ch] = U[2 * k + 1]
+            s["start_" + ch] = U[2 * k]  # the value at the piece's start (over time)
+        s["x_next"], s["x_prev"] = U[2 * len(self.channels)], U[2 * len(self.channels) + 1]
         if self.rig:
             s["V_x"] = s["in_V_x"]
             s["Omega"] = s["in_Omega"]
@@ -252,13 +252,17 @@ class _PlantBuilder:
         code, b = s["tire_mode"], s["brake"]
         # the discrete states are compared in bands: IDAS's corrector may move them by round-off
         traction = ca.fabs(code) < 0.5
-        frozen = code > FROZEN - 0.5
         sigma = _sign(code)
         locked = ca.fabs(b) < 0.5
         T = s["in_T"]
         M = ca.vertcat(s["in_mu_s"], s["in_mu_k"])
         N = s["in_N"]
-        n_eff = self.tire.normal_effective(N)
+        # the engagement gate is decided on N at the piece's start: the engine cuts the time axis where N
+        # crosses F_vertical_threshold, so within a piece this is the gate of N itself, and IDAS, which
+        # steps past the piece's end, never meets the jump of N_eff inside its step
+        thr = self.tire.params.F_vertical_threshold
+        N_fric = ca.if_else(s["start_N"] >= thr, ca.fmax(N, thr), 0.0)
+        n_eff = self.tire.normal_effective(N_fric)
         F_rr = self.tire.rolling_resistance(V, N)
         resist = self._resistances(s)
         # drive torque as the brake passes it on while the wheel turns in direction b
@@ -268,7 +272,7 @@ class _PlantBuilder:
         # the table's slip: the tread's with tread inertia; the axle's otherwise, which with a massless
         # compliant tread is S_0, without the deformation rate (spec section 5)
         S_table = self.tire.slip(V, s["Omega_t"] if self.inertia else W)[0]
-        F_s, F_k = self.tire.friction_limits(S_table, N, M)
+        F_s, F_k = self.tire.friction_limits(S_table, N_fric, M)
         mu_s, mu_k, corrected = self.tire.friction_coefficients(S_table, M)
 
         F_req, F_c_state = self._required_force(s, resist)
@@ -286,7 +290,7 @@ class _PlantBuilder:
         eq.update(
             F_s=F_s, F_k=F_k, mu_s=mu_s, mu_k=mu_k, corrected=corrected, N_eff=n_eff, F_rr=F_rr,
             resist=resist, F_req=F_req, F_x=F_x, F_c=F_c, T_ax=T_ax, T_free=T_free, S_table=S_table,
-            traction=traction, frozen=frozen, sigma=sigma, locked=locked,
+            traction=traction, sigma=sigma, locked=locked,
         )
         self._kinematics(eq)
         if Z is not None:
@@ -315,6 +319,8 @@ class _PlantBuilder:
         eq["dv_s"] = r * eq["d_Omega_t" if self.inertia else "d_Omega"] - eq["d_V_x"]
         eq["S"], eq["v_s"] = self.tire.slip(V, W_t)
         eq["d_W_axle"] = eq["T_ax"] * W
+        if self.rig:  # the work the rig does on the tire through the hub, which feels F_x - F_rr
+            eq["d_W_hub"] = -(eq["F_x"] - eq["F_rr"]) * V
         eq["d_E_friction"] = eq["F_x"] * eq["v_s"]
         eq["d_E_rolling"] = eq["F_rr"] * V
         eq["d_E_drag"] = self._drag(V) * V
@@ -347,22 +353,30 @@ class _PlantBuilder:
         t = ca.SX.sym("t")
         X = ca.SX.sym("X", nx)
         Z = ca.SX.sym("Z", 2)
-        U = ca.SX.sym("U", 2 * len(self.channels))
+        U = ca.SX.sym("U", 2 * len(self.channels) + N_DISTANCE)
         eq = self._equations(t, X, U, Z)
         cl = self._equations(t, X, U, None)
-        frozen = eq["frozen"]
-        ode = ca.vertcat(*[ca.if_else(frozen, 0.0, eq["d_" + n]) for n in self.state_names])
-        alg = ca.if_else(frozen, Z - ca.DM([0.0, 0.0]), eq["alg"])
-        dae = ca.Function("plant_dae", [t, X, Z, U], [ode, alg], ["t", "X", "Z", "U"], ["ode", "alg"])
+        # the traction force as if locked: after the plastic impulse (tire-model.md, section 6), which with
+        # tread inertia moves the tread ring and so the carcass damper's force
+        X_locked = ca.SX(X)
+        X_locked[self.state_names.index("tire_mode")] = 0.0
+        locked = self._equations(t, self._lock_reset(X_locked), U, None)
+        ode = ca.vertcat(*[eq["d_" + n] for n in self.state_names])
+        dae = ca.Function("plant_dae", [t, X, Z, U], [ode, eq["alg"]], ["t", "X", "Z", "U"], ["ode", "alg"])
 
-        g = self._guards(cl)
-        guards = ca.Function("guards", [t, X, U], [g], ["t", "X", "U"], ["g"])
-        info_names = ["F_req", "F_s", "F_k", "N", "N_eff", "v_s", "T", "T_hold", "S", "margin", "V_x", "Omega",
-                      "v_kin", "dv_s"]
-        T_hold = cl["T_hold"]
-        info_vals = [cl["F_req"], cl["F_s"], cl["F_k"], cl["in_N"], cl["N_eff"], cl["v_s"], cl["in_T"], T_hold,
-                     cl["S"], self.tire.table_margin(cl["S_table"]), cl["V_x"], cl["Omega"], cl["v_kin"], cl["dv_s"]]
-        info = ca.Function("mode_info", [t, X, U], info_vals, ["t", "X", "U"], info_names)
+        p = self.tire.params
+        table = self.tire.table
+        width = (table.range[1] - table.range[0]) if table is not None else 1.0
+        info_vals = {
+            "F_req": cl["F_req"], "F_req_locked": locked["F_req"], "F_s_locked": locked["F_s"],
+            "F_s": cl["F_s"], "F_k": cl["F_k"], "N": cl["in_N"], "N_eff": cl["N_eff"],
+            "v_s": cl["v_s"], "T": cl["in_T"], "T_hold": cl["T_hold"], "S": cl["S"],
+            "table_margin": self.tire.table_margin(cl["S_table"]) / width, "V_x": cl["V_x"], "Omega": cl["Omega"],
+            "v_kin": cl["v_kin"], "dv_s": cl["dv_s"], "a_x": cl["d_V_x"], "x": cl["x"],
+            "x_next": cl["x_next"], "x_prev": cl["x_prev"], "side": cl["sigma"], "brake_dir": _sign(cl["brake"]),
+            "F_vertical_threshold": ca.SX(p.F_vertical_threshold), "mode": cl["tire_mode"], "brake": cl["brake"],
+        }
+        info = ca.Function("mode_info", [t, X, U], list(info_vals.values()), ["t", "X", "U"], list(info_vals))
 
         out_names = ["S", "v_s", "F_x", "F_rr", "N", "mu_s", "mu_k", "T", "F_s", "F_k", "corrected", "V_x", "Omega",
                      "Omega_t"]
@@ -377,51 +391,24 @@ class _PlantBuilder:
         brake_lock = ca.Function("brake_lock", [X], [self._brake_lock(X)], ["X"], ["X_plus"])
         stored = ca.Function("stored_energy", [X], [self._stored_energy(X)], ["X"], ["E"])
         abstol = np.array([self._abstol(n) for n in self.state_names])
-        return PlantModel(
-            name=type(self).__name__, state_names=self.state_names, channels=self.channels, dae=dae,
-            guards=guards, info=info, outputs=outputs, lock_reset=lock_reset, brake_lock=brake_lock,
-            z_guess=z_guess, stored_energy=stored, abstol=abstol, force_scale=self.force_scale, torque_scale=self.torque_scale,
-            has_brake=not self.rig, can_lock=not self.rig or self.compliance,
-            stop_when_stopped=self.stop_when_stopped,
-        )
-
-    def _guards(self, cl: dict[str, ca.SX]) -> ca.SX:
-        p = self.tire.params
-        v_tol = p.v_traction_threshold
-        code, b = cl["tire_mode"], cl["brake"]
-        traction, sigma = cl["traction"], cl["sigma"]
-        outside = ca.fabs(ca.fabs(code) - 1) < 0.5
-        inside = ca.fabs(ca.fabs(code) - 2) < 0.5
-        slipping = ca.logic_or(outside, inside)
-        w = sigma * cl["v_s"]
-        Fsc = self.force_scale
-        one = ca.SX(1.0)
-        lock = (ca.fabs(cl["F_req"]) - (1 - FORCE_HYSTERESIS) * cl["F_s"]) / Fsc
-        g = [
-            ca.if_else(traction, (cl["in_N"] - p.F_vertical_threshold) / Fsc, one),
-            ca.if_else(traction, (cl["F_s"] - ca.fabs(cl["F_req"])) / Fsc, one),
-            ca.if_else(outside, (w - v_tol) / v_tol, one),
-            ca.if_else(inside, ((1 + BAND_HYSTERESIS) * v_tol - w) / v_tol, one),
-            ca.if_else(inside, w / v_tol, one),
-            ca.if_else(inside, lock, one) if self._can_lock() else one,
-            one,
-            one,
-            one,
-            one,
-        ]
-        table = self.tire.table
-        if table is not None and p.friction_extrapolation_type is Extrapolation.ERROR:
-            width = table.range[1] - table.range[0]
-            g[Guard.TABLE] = ca.if_else(slipping, self.tire.table_margin(cl["S_table"]) / width, one)
+        caps = set()
         if not self.rig:
-            w_scale = v_tol / p.tire_radius
-            g[Guard.BRAKE_TURN] = ca.if_else(cl["locked"], one, _sign(b) * cl["Omega"] / w_scale)
-            g[Guard.BRAKE_HOLD] = ca.if_else(cl["locked"], (-cl["in_T"] - ca.fabs(cl["T_hold"])) / self.torque_scale, one)
-            if self.stop_when_stopped:
-                g[Guard.STOP] = cl["V_x"] / v_tol
-        g += [x_k - cl["x"] for x_k in self.distance_breaks]
-        expr = ca.vertcat(*g)
-        return ca.if_else(cl["frozen"], ca.DM.ones(expr.shape), expr)
+            caps.add("brake")
+        if self._can_lock():
+            caps.add("lock")
+        if table is not None and p.friction_extrapolation_type is Extrapolation.ERROR:
+            caps.add("table_error")
+        if self.stop_when_stopped:
+            caps.add("stop")
+        if self.distance_profiles:
+            caps.add("distance")
+        return PlantModel(
+            name=type(self).__name__, state_names=self.state_names, channels=self.channels,
+            distance_channels=tuple(ch for ch in self.channels if ch in self.distance_profiles), dae=dae,
+            info=info, outputs=outputs, lock_reset=lock_reset, brake_lock=brake_lock,
+            z_guess=z_guess, stored_energy=stored, abstol=abstol, force_scale=self.force_scale,
+            torque_scale=self.torque_scale, capabilities=frozenset(caps),
+        )
 
     def _can_lock(self) -> bool:
         return True
@@ -520,6 +507,14 @@ class QuarterCar(_PlantBuilder):
         resist = tire.rolling_resistance(V, N) + self.drag(V) + m * GRAVITY * math.sin(vehicle.angle)
         self.hub_resistance = ca.Function("hub_resistance", [V, N], [resist], ["V_x", "N"], ["F_resist"])
         """Rolling resistance + drag + grade force on the hub [N], opposing forward motion."""
+        F_x, F_c, W = ca.SX.sym("F_x"), ca.SX.sym("F_c"), ca.SX.sym("Omega")
+        self.dynamics = ca.Function(
+            "quarter_car_dynamics", [V, W, F_x, F_c, T, N],
+            [(F_x - self.hub_resistance(V, N)) / m, (T - r * F_c) / J],
+            ["V_x", "Omega", "F_x", "F_c", "T_axle", "N"], ["dV_x", "dOmega"])
+        """The hub and axle equations: m*dV_x/dt = F_x - F_resist, J*dOmega/dt = T_axle - r*F_c.
+
+        ``F_c`` is the carcass force on the rim (F_x itself for a rigid tire)."""
         F_req = (r * T / J + resist / m) / (1.0 / m + r**2 / J)
         self.traction_force_required = ca.Function(
             "traction_force_required", [V, T, N], [F_req], ["V_x", "T_axle", "N"], ["F_req"]
@@ -539,10 +534,9 @@ class QuarterCar(_PlantBuilder):
         return (r**2 * F_c / I + resist / m) / (r**2 / I + 1.0 / m)
 
     def _axle(self, eq: dict[str, ca.SX]) -> None:
-        r = self.tire.params.tire_radius
-        m, J = self.vehicle.mass, self.vehicle.wheel_inertia
-        eq["d_V_x"] = (eq["F_x"] - eq["resist"]) / m
-        eq["d_Omega"] = ca.if_else(eq["locked"], 0.0, (eq["T_ax"] - r * eq["F_c"]) / J)
+        dV, dW = self.dynamics(eq["V_x"], eq["Omega"], eq["F_x"], eq["F_c"], eq["T_ax"], eq["in_N"])
+        eq["d_V_x"] = dV
+        eq["d_Omega"] = ca.if_else(eq["locked"], 0.0, dW)
 
     def _drag(self, V: ca.SX) -> ca.SX:
         return self.drag(V)

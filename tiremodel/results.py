@@ -90,7 +90,7 @@ class SimulationResult:
     def energy_balance(self) -> np.ndarray:
         """Residual of the energy balance at every row [J].
 
-        stored(t) - stored(0) - (axle work - friction, rolling, drag and damper
+        stored(t) - stored(0) - (axle work + the rig's hub work - friction, rolling, drag and damper
         dissipation - energy lost in plastic locks up to t). It closes to the
         integrator's tolerance.
         """
@@ -98,7 +98,8 @@ class SimulationResult:
         lost = np.zeros_like(s["t"])
         for e in self.events:
             lost += np.where(s["t"] >= e.t, e.energy_lost, 0.0)
-        supplied = s["W_axle"] - s["E_friction"] - s["E_rolling"] - s["E_drag"] - s["E_damper"] - lost
+        hub = s.get("W_hub", 0.0)  # the rig's work on the tire through the hub (0 in a quarter car)
+        supplied = s["W_axle"] + hub - s["E_friction"] - s["E_rolling"] - s["E_drag"] - s["E_damper"] - lost
         return (s["E_stored"] - s["E_stored"][0]) - supplied
 
     def write_csv(self, path: str | Path) -> None:
