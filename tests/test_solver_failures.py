@@ -5,8 +5,6 @@ from __future__ import annotations
 import pytest
 
 from quarter_car import N, TRACTION, VEHICLE
-import numpy as np
-
 from tiremodel import HybridSimulator, InitialState, Profile, QuarterCar, SolverError, Tire, TireParameters
 from tiremodel.hybrid import MAX_RETRY_DEPTH
 from tiremodel.modes import Transition
@@ -31,18 +29,18 @@ def test_a_mode_machine_that_cannot_settle_is_a_solver_error(monkeypatch):
 def test_an_idas_failure_names_the_time_and_keeps_the_rows_before(monkeypatch):
     sim = _sim()
     inputs = {"T": Profile((0.0, 0.05), (0.0, 100.0)), "N": Profile.constant(N)}
-    real = sim.integrator
+    real = sim.stepper
 
     def failing(n: int):
         F = real(n)
 
-        def call(**kw):
-            if np.asarray(kw["u"])[0, 0] == 100.0:  # the segment after the torque's step at 0.05 s
+        def call(x0, z0, p, u):
+            if u[0] == 100.0:  # the segment after the torque's step at 0.05 s
                 raise RuntimeError("IDASolve returned IDA_CONV_FAIL")
-            return F(**kw)
+            return F(x0, z0, p, u)
         return call
 
-    monkeypatch.setattr(sim, "integrator", failing)
+    monkeypatch.setattr(sim, "stepper", failing)
     with pytest.raises(SolverError, match=r"^t = 0\.05 s: IDAS failed: IDASolve returned IDA_CONV_FAIL$") as err:
         sim.run(InitialState(speed=10.0), inputs, t_end=0.1, dt_out=0.01)
     partial = err.value.partial_result

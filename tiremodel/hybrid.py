@@ -44,9 +44,10 @@ import casadi as ca
 import numpy as np
 
 from .errors import RunInterrupted, ScenarioError, SolverError, TireModelError
+from .fastcall import BufferedFunction
 from .invariants import check_invariants
 from .machine import EventLog, ModeMachine
-from .modes import Transition, public_mode
+from .modes import TireMode, Transition, public_mode
 from .parameters import TireParameters
 from .plants import NO_BREAK, PlantModel
 from .profiles import Basis, Profile
@@ -197,6 +198,11 @@ class HybridSimulator:
         ode, alg = model.dae(P[0] + P[1] * tau, Xs, Zs, Us)
         self._dae = {"t": tau, "x": Xs, "z": Zs, "p": P, "u": Us, "ode": P[1] * ode, "alg": alg}
         self._channel = {ch: k for k, ch in enumerate(model.channels)}
+        # the smallest guard (each guard plus an offset: 1e30 disarms it), for detection on many points at once
+        g_off = ca.SX.sym("offset", len(self.machine.specs))
+        self._gmin = ca.Function("guard_min", [ts, Xs, Us, g_off],
+                                 [ca.mmin(self.machine.guards(ts, Xs, Us) + g_off)])
+        self._buffered: dict[tuple[str, int], BufferedFunction] = {}
 
     def integrator(self, n: int) -> ca.Function:
         """The IDAS integrator over ``n`` equal steps (built on first use, then reused)."""
@@ -211,6 +217,28 @@ class HybridSimulator:
             F = ca.integrator(f"tire_idas_{n}", "idas", self._dae, 0.0, [float(k) for k in range(1, n + 1)], opts)
             self._integrators[n] = F
         return F
+
+    def stepper(self, n: int) -> Callable[..., list[np.ndarray]]:
+        """The integrator over ``n`` steps as a buffered call: (x0, z0, p, u tiled, ...) -> [xf, zf, ...]."""
+        key = ("idas", n)
+        f = self._buffered.get(key)
+        if f is None:
+            f = self._buffered[key] = BufferedFunction(self.integrator(n))
+        return f
+
+    def _guard_min(self, n: int) -> BufferedFunction:
+        """The smallest guard at ``n`` points (one state a column, inputs shared)."""
+        key = ("gmin", n)
+        f = self._buffered.get(key)
+        if f is None:
+            mapped = self._gmin.map(f"guard_min_{n}", "serial", n, [2, 3], [])
+            f = self._buffered[key] = BufferedFunction(mapped)
+        return f
+
+    def _offsets(self, log: EventLog) -> np.ndarray:
+        off = np.zeros(len(self.machine.specs))
+        off[list(log.disarmed)] = 1e30
+        return off
 
     # -- inputs ---------------------------------------------------------------------------
     def _inputs(self, inputs: Mapping[str, Profile], t_abs: float, x: float, held_torque: float | None,
@@ -329,8 +357,7 @@ class HybridSimulator:
             raise ValueError("t_end and dt_out must be finite and > 0")
         self._check_plausible(initial, inputs)
         n_out = int(math.floor(t_end / dt_out + 1e-9))
-        # output times to 12 significant digits: 0.3, not 0.30000000000000004
-        grid = np.array([float(f"{k * dt_out:.12g}") for k in range(n_out + 1)])
+        grid = _round_significant(np.arange(n_out + 1) * dt_out)
         if grid[-1] < t_end - 1e-12:
             grid = np.append(grid, t_end)
         n = len(grid)
@@ -410,23 +437,25 @@ class HybridSimulator:
                 return
 
     def _points(self, rows: np.ndarray, length: float) -> tuple[np.ndarray, np.ndarray]:
-        """Detection points of a segment [s since its start] and which of them are output rows."""
-        pts = list(rows)
-        if not pts or abs(pts[-1] - length) > 1e-12:
-            pts.append(length)
-        flags = [True] * len(rows) + [False] * (len(pts) - len(rows))
-        out: list[float] = []
-        out_rows: list[bool] = []
-        prev = 0.0
-        cs = self.options.check_step
-        for p, f in zip(pts, flags):
-            k = max(1, int(math.ceil((p - prev) / cs - 1e-9)))
-            out.extend(prev + (p - prev) * j / k for j in range(1, k))
-            out_rows.extend([False] * (k - 1))
-            out.append(p)
-            out_rows.append(f)
-            prev = p
-        return np.asarray(out), np.asarray(out_rows, dtype=bool)
+        """Detection points of a segment [s since its start] and which of them are output rows.
+
+        The output rows in the segment and its end, each gap split evenly so
+        that no two points are more than ``check_step`` apart.
+        """
+        ends = np.asarray(rows, dtype=float)
+        flags = np.ones(len(ends), dtype=bool)
+        if not len(ends) or abs(ends[-1] - length) > 1e-12:
+            ends, flags = np.append(ends, length), np.append(flags, False)
+        starts = np.concatenate([[0.0], ends[:-1]])
+        parts = np.maximum(1, np.ceil((ends - starts) / self.options.check_step - 1e-9)).astype(int)
+        if (parts == 1).all():
+            return ends, flags
+        owner = np.repeat(np.arange(len(ends)), parts)
+        j = np.arange(len(owner)) - np.repeat(np.cumsum(parts) - parts, parts) + 1  # 1..parts within each gap
+        points = starts[owner] + (ends - starts)[owner] * j / parts[owner]
+        last = j == parts[owner]
+        points[last] = ends[owner[last]]
+        return points, flags[owner] & last
 
     def _integrate(self, run: _Run, X: np.ndarray, U: np.ndarray, points: np.ndarray,
                    is_row: np.ndarray) -> np.ndarray:
@@ -445,10 +474,8 @@ class HybridSimulator:
             xs, zs = self._call(run, n, X, Z, U, pos, h)
             taus = pos + h * np.arange(1, n + 1)
             taus[-1] = points[i + n - 1]
-            G = np.asarray(machine.guards(taus[None, :], xs, U))
-            if log.disarmed:
-                G[list(log.disarmed), :] = 1.0
-            bad = np.flatnonzero((G < -self.options.guard_tol).any(axis=0))
+            gmin = self._guard_min(n)(taus, xs, U, self._offsets(log))[0].ravel()
+            bad = np.flatnonzero(gmin < -self.options.guard_tol)
             j = int(bad[0]) if bad.size else n
             run.store(xs, zs, U, taus, np.flatnonzero(is_row[i:i + j]))
             if j == n:
@@ -473,10 +500,10 @@ class HybridSimulator:
 
     def _equal_steps(self, points: np.ndarray, i: int, pos: float, h: float) -> int:
         """How many points from ``i`` on are ``h`` apart, rounded down to a power of two (up to ``chunk``)."""
-        n = 1
         limit = min(self.options.chunk, len(points) - i)
-        while n < limit and abs((points[i + n] - points[i + n - 1]) - h) <= 1e-9 * h:
-            n += 1
+        gaps = np.diff(points[i:i + limit])
+        unequal = np.flatnonzero(np.abs(gaps - h) > 1e-9 * h)
+        n = int(unequal[0]) + 1 if unequal.size else limit
         return 1 << (n.bit_length() - 1)
 
     def _locate(self, run: _Run, left: tuple[float, np.ndarray, np.ndarray], t_right: float, X_right: np.ndarray,
@@ -489,11 +516,10 @@ class HybridSimulator:
         """
         tol = self.options.guard_tol
         ta, Xa, Za = left
-        guards = self.machine.guards
-        watched = [i for i in range(len(self.machine.specs)) if i not in run.log.disarmed]
+        gmin, offsets = self._guard_min(1), self._offsets(run.log)
 
         def f(X: np.ndarray, tau: float) -> float:
-            return float(np.min(np.asarray(guards(tau, X, U)).ravel()[watched])) + tol
+            return float(gmin(tau, X, U, offsets)[0][0, 0]) + tol
 
         fa, tb, fb, Xb = f(Xa, ta), t_right, f(X_right, t_right), X_right
         if fa < 0:  # the left point has crossed already (only at a restart on an input jump): it is the event
@@ -526,11 +552,11 @@ class HybridSimulator:
         """
         try:
             built = len(self._integrators)
-            F = self.integrator(n)
+            F = self.stepper(n)
             run.stats["integrators_built"] += len(self._integrators) - built
-            out = F(x0=X, z0=Z, p=[pos, h], u=np.tile(U, (n, 1)).T)
+            out = F(X, Z, (pos, h), np.tile(U, n))
             run.stats["location_calls" if location else "integrator_calls"] += 1
-            return np.asarray(out["xf"]).reshape(self.nx, n), np.asarray(out["zf"]).reshape(2, n)
+            return out[0].copy(), out[1].copy()
         except RuntimeError as exc:
             run.stats["failed_calls"] += 1
             if depth >= MAX_RETRY_DEPTH:
@@ -577,19 +603,36 @@ class HybridSimulator:
         m["a_x"] = info["a_x"]
         return m
 
+    def _output_block(self) -> BufferedFunction:
+        """Every output and the stored energy on ``_BLOCK`` rows."""
+        key = ("outputs", _BLOCK)
+        f = self._buffered.get(key)
+        if f is None:
+            f = self._buffered[key] = BufferedFunction(self._stacked.map(_BLOCK, "serial"))
+        return f
+
     def _result(self, run: _Run, success: bool, message: str) -> SimulationResult:
         n = run.row
         names = self.model.state_names
         Xo, Zo, Uo, To = run.Xo[:, :n], run.Zo[:, :n], run.Uo[:, :n], run.To[:n]
         sig: dict[str, np.ndarray] = {"t": np.asarray(run.grid[:n], dtype=float)}
-        table = np.asarray(self._stacked(To[None, :], Xo, Zo, Uo)) if n else np.zeros((len(self._output_names), 0))
-        vals = dict(zip(self._output_names, table.reshape(len(self._output_names), n)))
+        table = np.zeros((len(self._output_names), n))
+        block = self._output_block()
+        for a in range(0, n, _BLOCK):
+            b = min(n, a + _BLOCK)
+            pad = _BLOCK - (b - a)
+            cols = [np.pad(np.atleast_2d(arr[..., a:b]), [(0, 0), (0, pad)], mode="edge") for arr in (To, Xo, Zo, Uo)]
+            table[:, a:b] = block(*cols)[0][:, : b - a]
+        vals = dict(zip(self._output_names, table))
         stored = vals.pop("E_stored")
         sig.update(vals)
         for name in names:
             if name not in ("tire_mode", "brake"):
                 sig[name] = Xo[names.index(name)].copy()
-        sig["mode"] = np.array([public_mode(c) for c in Xo[names.index("tire_mode")]], dtype=int)
+        codes = np.rint(Xo[names.index("tire_mode")]).astype(int)
+        if n and not np.isin(codes, [int(m) for m in TireMode]).all():  # pragma: no cover - a broken invariant
+            raise SolverError(f"internal tire mode codes {sorted(set(codes.tolist()))} are not TireMode codes")
+        sig["mode"] = np.sign(codes)
         sig["brake"] = np.rint(Xo[names.index("brake")]).astype(int)
         sig["E_stored"] = stored
         if "V_x" not in names:
@@ -602,6 +645,18 @@ class HybridSimulator:
         stats["events"] = len(run.log.events)
         stats["wall_time_s"] = time.perf_counter() - run.wall
         return SimulationResult(sig, list(run.log.events), stats, success, message, diagnostics, tuple(columns))
+
+
+def _round_significant(values: np.ndarray, digits: int = 12) -> np.ndarray:
+    """``values`` to ``digits`` significant digits, as the nearest floats (0.3, not 0.30000000000000004)."""
+    mag = np.floor(np.log10(np.maximum(np.abs(values), 1e-300)))
+    decimals = np.clip(digits - 1 - mag, 0, 22)
+    scale = 10.0 ** decimals
+    return np.where(values == 0, 0.0, np.round(values * scale) / scale)
+
+
+_BLOCK = 1024
+"""Output rows evaluated per call of the mapped output function."""
 
 
 def _is_sample(t: float, sample_time: float | None) -> bool:
