@@ -14,8 +14,9 @@ when there is one) within a few ``decay`` past the band's edge. As both widths
 shrink it tends to the hybrid law: F_s (the most traction can carry) inside
 the band, the kinetic force outside it.
 
-The smooth quarter car takes the hub resistance and the traction force
-required from :class:`tiremodel.QuarterCar`, so no equation is retyped.
+The smooth quarter car takes the hub and axle equations
+(``quarter_car_dynamics``), the hub resistance and the traction force required
+from :class:`tiremodel.QuarterCar`, so no equation is retyped.
 """
 
 from __future__ import annotations
@@ -102,8 +103,6 @@ class SmoothQuarterCar:
         plant = QuarterCar(tire, vehicle)
         self.traction_force_required = plant.traction_force_required
         self.hub_resistance = plant.hub_resistance
-        r = tire.params.tire_radius
-        m, J = vehicle.mass, vehicle.wheel_inertia
         V, W, N = ca.SX.sym("V_x"), ca.SX.sym("Omega"), ca.SX.sym("N")
         M = ca.SX.sym("M", 2)
         S, v_s = tire.slip(V, W)
@@ -116,6 +115,6 @@ class SmoothQuarterCar:
         X = ca.SX.sym("X", 2)
         T = ca.SX.sym("T")
         F_x = self.smooth_force(X[0], X[1], N, M)
-        dX = ca.vertcat((F_x - self.hub_resistance(X[0], N)) / m, (T - r * F_x) / J)
+        dX = ca.vertcat(*plant.dynamics(X[0], X[1], F_x, F_x, T, N))  # the plant's hub and axle equations
         self.ode = ca.Function("smooth_quarter_car", [X, T, N, M], [dX], ["X", "T", "N", "M"], ["dX"])
         self.slip_velocity = ca.Function("slip_velocity", [X], [tire.slip(X[0], X[1])[1]], ["X"], ["v_s"])
