@@ -219,7 +219,7 @@ class ModeMachine:
 
     def _table_left(self, log: EventLog, t: float, X: np.ndarray, U: np.ndarray, spec: GuardSpec) -> np.ndarray:
         t_abs = log.t_segment + t
-        log.error = ExtrapolationError(t_abs, self.info(t, X, U)["S"], self.table_range)
+        log.error = ExtrapolationError(t_abs, self.info(t, X, U)["S_table"], self.table_range)
         return self._end(log, t_abs, X, spec.reason)
 
     def _stop(self, log: EventLog, t: float, X: np.ndarray, U: np.ndarray, spec: GuardSpec) -> np.ndarray:
@@ -320,6 +320,19 @@ class ModeMachine:
                 if abs(X[self.i_mode]) == 2:
                     X = self._try_lock(log, 0.0, X, U)
         if self.model.has_brake and self.i_w is not None and X[self.i_w] == 0.0 and self.info(0.0, X, U)["T"] < 0:
-            X = self._wheel_stops(log, 0.0, X, U, next(s for s in self.specs
-                                                        if s.transition is Transition.WHEEL_STOPS))
+            X = self._start_at_rest_braked(log, X, U)
         return self.settle(log, 0.0, X, U)
+
+    def _start_at_rest_braked(self, log: EventLog, X: np.ndarray, U: np.ndarray) -> np.ndarray:
+        """A wheel that starts at Omega = 0 under a brake: held if the brake can, else turning as the road drives it."""
+        spec = next(s for s in self.specs if s.transition is Transition.WHEEL_STOPS)
+        trial = X.copy()
+        trial[self.i_brake] = BrakeState.HELD
+        trial = np.asarray(self.model.brake_lock(trial)).ravel()
+        hold = self.info(0.0, trial, U)["T_hold"]
+        if abs(hold) <= -self.info(0.0, X, U)["T"]:
+            log.record(log.t0, "brake", X[self.i_mode], X[self.i_mode], spec.reason)
+            return trial
+        # the road's torque on the axle is -T_hold: it turns the wheel its way against the brake
+        X[self.i_brake] = BrakeState.FORWARD if hold <= 0 else BrakeState.BACKWARD
+        return X

@@ -370,7 +370,7 @@ class _PlantBuilder:
         info_vals = {
             "F_req": cl["F_req"], "F_req_locked": locked["F_req"], "F_s_locked": locked["F_s"],
             "F_s": cl["F_s"], "F_k": cl["F_k"], "N": cl["in_N"], "N_eff": cl["N_eff"],
-            "v_s": cl["v_s"], "T": cl["in_T"], "T_hold": cl["T_hold"], "S": cl["S"],
+            "v_s": cl["v_s"], "T": cl["in_T"], "T_hold": cl["T_hold"], "S": cl["S"], "S_table": cl["S_table"],
             "table_margin": self.tire.table_margin(cl["S_table"]) / width, "V_x": cl["V_x"], "Omega": cl["Omega"],
             "v_kin": cl["v_kin"], "dv_s": cl["dv_s"], "a_x": cl["d_V_x"], "x": cl["x"],
             "x_next": cl["x_next"], "x_prev": cl["x_prev"], "side": cl["sigma"], "brake_dir": _sign(cl["brake"]),
