@@ -1,4 +1,4 @@
-"""Wall time of the tiremodel hybrid simulator against scipy's solve_ivp (Radau with events).
+"""Wall time of the tiremodel hybrid simulator against scipy's solve_ivp (RK45 and Radau, with events).
 
 Usage (from the repository root)::
 
@@ -20,7 +20,7 @@ output steps:
 The peer is the same quarter car written here from tire-model.md (sections
 5 to 8) in plain numpy/Python: the three modes, the breakaway / band / lock /
 reversal guards as ``solve_ivp`` events, the lock impulse
-V+ = (m V + (J/r) Omega)/(m + J/r^2), integrated by Radau segment by segment
+V+ = (m V + (J/r) Omega)/(m + J/r^2), integrated by RK45 and by Radau segment by segment
 between the torque profile's breakpoints (as tiremodel does), at the same
 tolerances (rtol 1e-9; atol 1e-9 m/s on V_x, 1e-9/r rad/s on Omega). It is only
 for this benchmark; the script checks that both give the same trajectory.
@@ -48,7 +48,7 @@ import scipy  # noqa: E402
 from scipy.integrate import solve_ivp  # noqa: E402
 
 from tiremodel.plants import GRAVITY  # noqa: E402
-from tiremodel.runner import build_simulator, quiet_casadi, simulate  # noqa: E402
+from tiremodel.runner import build_simulator, simulate  # noqa: E402
 from tiremodel.scenario import parse_scenario  # noqa: E402
 
 TRACTION = "Tire is initially in traction"
@@ -208,7 +208,7 @@ class NumpyQuarterCar:
                 break
         return y
 
-    def run(self, t_end: float, dt_out: float, V0: float, rtol: float = 1e-9):
+    def run(self, t_end: float, dt_out: float, V0: float, rtol: float = 1e-9, method: str = "Radau"):
         grid = np.arange(int(round(t_end / dt_out)) + 1) * dt_out
         out = np.full((2, len(grid)), np.nan)
         y = np.array([V0, V0 / self.r])
@@ -225,7 +225,7 @@ class NumpyQuarterCar:
                 evs = self.make_events(T0, dT, ta)
                 sel = (grid > t + 1e-12) & (grid < tb - 1e-12)
                 t_eval = np.append(grid[sel], tb)  # tb too: the state where the next segment starts
-                sol = solve_ivp(self.rhs, (t, tb), y, method="Radau", t_eval=t_eval, events=evs,
+                sol = solve_ivp(self.rhs, (t, tb), y, method=method, t_eval=t_eval, events=evs,
                                 rtol=rtol, atol=atol, args=(T0, dT, ta))
                 ts = np.asarray(sol.t, dtype=float)
                 if ts.size:
@@ -252,16 +252,31 @@ def best_of(fn, repeats: int):
     return best, value
 
 
+METHODS = ("RK45", "Radau")
+"""The scipy methods timed; each case is compared with the faster of the two."""
+
+
+def _load() -> str:
+    try:
+        one, five, _ = os.getloadavg()
+        return f"load average {one:.2f} (1 min), {five:.2f} (5 min)"
+    except OSError:  # pragma: no cover
+        return "load average unknown"
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--repeats", type=int, default=5)
+    ap.add_argument("--profile", action="store_true", help="print where the warm simulator's time goes, per case")
     args = ap.parse_args(argv)
     print(f"python {sys.version.split()[0]}, casadi {ca.__version__}, scipy {scipy.__version__}, "
-          f"numpy {np.__version__}, {os.cpu_count()} CPUs; best of {args.repeats}\n")
-    hdr = (f"{'scenario':<22} {'output':>6} {'rows':>6} {'tm cold s':>9} {'tm warm s':>9} {'scipy s':>8} "
-           f"{'cold/scipy':>10} {'warm/scipy':>10} {'events tm/sp':>12} {'max|dV| m/s':>11}")
+          f"numpy {np.__version__}, {os.cpu_count()} CPUs, {_load()}; best of {args.repeats}\n")
+    hdr = (f"{'scenario':<22} {'output':>6} {'rows':>6} {'tm cold s':>9} {'tm warm s':>9} "
+           + "".join(f"{m + ' s':>9}" for m in METHODS)
+           + f" {'warm/fastest':>12} {'cold/fastest':>12} {'events tm/sp':>12} {'max|dV| m/s':>11}")
     print(hdr)
     print("-" * len(hdr))
+    profiles = []
     for name, data in SCENARIOS.items():
         for step in ("1 ms", "10 ms"):
             d = {k: dict(v) for k, v in data.items()}
@@ -269,26 +284,48 @@ def main(argv=None) -> int:
             scn = parse_scenario(d, name)
             cold, res = best_of(lambda: simulate(scn), args.repeats)
             sim = build_simulator(scn)
-            with quiet_casadi():
-                sim.run(scn.initial, scn.inputs, scn.stop_time, scn.output_step)  # integrators built here
+            sim.run(scn.initial, scn.inputs, scn.stop_time, scn.output_step)  # integrators built here
 
-                def warm_run():
-                    return sim.run(scn.initial, scn.inputs, scn.stop_time, scn.output_step)
-                warm, _ = best_of(warm_run, args.repeats)
+            def warm_run():
+                return sim.run(scn.initial, scn.inputs, scn.stop_time, scn.output_step)
+            warm, _ = best_of(warm_run, args.repeats)
             peer = NumpyQuarterCar(scn)
-            t_sp, (grid, y) = best_of(lambda: peer.run(scn.stop_time, scn.output_step, scn.initial.speed),
-                                      args.repeats)
+            times = {}
+            for method in METHODS:
+                times[method], (grid, y) = best_of(
+                    lambda: peer.run(scn.stop_time, scn.output_step, scn.initial.speed, method=method), args.repeats)
+            fastest = min(times.values())
             n = min(len(grid), len(res.t))
             assert np.allclose(grid[:n], res.t[:n]) and np.all(np.isfinite(y))
             dV = float(np.nanmax(np.abs(y[0, :n] - res.V_x[:n])))
             ev_tm = len(res.mode_changes)
             ev_sp = sum(1 for _, kind in peer.events if kind in ("breakaway", "lock", "slip reversal"))
-            print(f"{name:<22} {step:>6} {len(res):>6} {cold:>9.4f} {warm:>9.4f} {t_sp:>8.4f} "
-                  f"{cold / t_sp:>10.1f} {warm / t_sp:>10.1f} {f'{ev_tm}/{ev_sp}':>12} {dV:>11.2e}")
-    print("\ntm = tiremodel (IDAS, reltol 1e-9); scipy = solve_ivp Radau with events on the numpy quarter car "
-          "(rtol 1e-9); ratio = tiremodel time / scipy time (> 1: tiremodel slower).\nevents: mode changes reported by tiremodel / breakaway, "
-          "lock and reversal events of the peer; max|dV|: largest difference of V_x on the output grid.")
+            print(f"{name:<22} {step:>6} {len(res):>6} {cold:>9.4f} {warm:>9.4f} "
+                  + "".join(f"{times[m]:>9.4f}" for m in METHODS)
+                  + f" {warm / fastest:>12.2f} {cold / fastest:>12.2f} {f'{ev_tm}/{ev_sp}':>12} {dV:>11.2e}")
+            if args.profile:
+                profiles.append((f"{name} at {step}", _profile(warm_run)))
+    print("\ntm = tiremodel (IDAS, reltol 1e-9), cold = simulator built and run as `tiremodel simulate` does, warm = "
+          "a second run of the same simulator;\nRK45 / Radau = solve_ivp with events on the numpy quarter car (rtol "
+          "1e-9, V_x of RK45 and Radau from the last method run); ratios to the faster scipy method (< 1: tiremodel "
+          "faster).\nevents: mode changes reported by tiremodel / breakaway, lock and reversal events of the peer; "
+          "max|dV|: largest difference of V_x on the output grid.")
+    for title, text in profiles:
+        print(f"\nprofile of the warm run, {title} (tottime, s):\n{text}")
     return 0
+
+
+def _profile(fn) -> str:
+    """The warm run's own time by function, largest first (cProfile)."""
+    import cProfile
+    import io
+    import pstats
+    prof = cProfile.Profile()
+    prof.runcall(fn)
+    out = io.StringIO()
+    pstats.Stats(prof, stream=out).sort_stats("tottime").print_stats(8)
+    lines = [ln for ln in out.getvalue().splitlines() if ln.strip() and ("(" in ln or "ncalls" in ln)]
+    return "\n".join(lines[:10])
 
 
 if __name__ == "__main__":

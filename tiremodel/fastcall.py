@@ -48,12 +48,22 @@ class BufferedFunction:
             if a.size:
                 self._buffer.set_res(i, memoryview(a))  # type: ignore[call-arg, arg-type]
 
+    def arg(self, i: int) -> np.ndarray:
+        """Input ``i``'s buffer, shaped as the input (column-major): fill it, then :meth:`evaluate`."""
+        sp = self.function.sparsity_in(i)
+        return self._in[i].reshape(sp.shape, order="F")
+
+    def evaluate(self) -> list[np.ndarray]:
+        """Evaluate on the buffers as they are; the results as views (see the class notes)."""
+        self._evaluate()
+        if self._buffer.ret() != 0:
+            args = [a.reshape(self.function.sparsity_in(i).shape, order="F") for i, a in enumerate(self._in)]
+            self.function(*args)  # raises CasADi's own error (with the solver's message)
+            raise RuntimeError(f"{self.function.name()} returned {self._buffer.ret()}")
+        return [a.reshape(shape, order="F") for a, shape in zip(self._out, self._shape_out)]
+
     def __call__(self, *args: Any) -> list[np.ndarray]:
         """Evaluate on ``args`` (array-likes in the inputs' order; column-major for matrices)."""
         for buf, a in zip(self._in, args):
             buf[:] = np.ravel(a, order="F")
-        self._evaluate()
-        if self._buffer.ret() != 0:
-            self.function(*args)  # raises CasADi's own error (with the solver's message)
-            raise RuntimeError(f"{self.function.name()} returned {self._buffer.ret()}")
-        return [a.reshape(shape, order="F") for a, shape in zip(self._out, self._shape_out)]
+        return self.evaluate()

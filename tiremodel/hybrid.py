@@ -83,7 +83,8 @@ class SolverOptions:
     abstol_scale : float
         Factor on the per-state absolute tolerances of the plant.
     chunk : int
-        Most detection points integrated in one IDAS call (a power of two).
+        Most detection points integrated in one IDAS call (an integrator is
+        built, once, for each number of points a run asks for).
     check_step : float
         Largest distance between two detection points [s]: the guards are
         evaluated at least this often, whatever the output step.
@@ -99,7 +100,7 @@ class SolverOptions:
 
     reltol: float = 1e-9
     abstol_scale: float = 1.0
-    chunk: int = 1024
+    chunk: int = 4096
     check_step: float = 1e-3
     guard_tol: float = 1e-9
     time_tol: float = 1e-10
@@ -107,8 +108,8 @@ class SolverOptions:
     max_steps: int = 20000
 
     def __post_init__(self) -> None:
-        if self.chunk < 1 or self.chunk & (self.chunk - 1):
-            raise ValueError("SolverOptions.chunk must be a power of two")
+        if self.chunk < 1:
+            raise ValueError("SolverOptions.chunk must be >= 1")
 
 
 @dataclass(frozen=True)
@@ -198,11 +199,7 @@ class HybridSimulator:
         ode, alg = model.dae(P[0] + P[1] * tau, Xs, Zs, Us)
         self._dae = {"t": tau, "x": Xs, "z": Zs, "p": P, "u": Us, "ode": P[1] * ode, "alg": alg}
         self._channel = {ch: k for k, ch in enumerate(model.channels)}
-        # the smallest guard (each guard plus an offset: 1e30 disarms it), for detection on many points at once
-        g_off = ca.SX.sym("offset", len(self.machine.specs))
-        self._gmin = ca.Function("guard_min", [ts, Xs, Us, g_off],
-                                 [ca.mmin(self.machine.guards(ts, Xs, Us) + g_off)])
-        self._buffered: dict[tuple[str, int], BufferedFunction] = {}
+        self._buffered: dict[tuple[Any, ...], BufferedFunction] = {}
 
     def integrator(self, n: int) -> ca.Function:
         """The IDAS integrator over ``n`` equal steps (built on first use, then reused)."""
@@ -226,19 +223,18 @@ class HybridSimulator:
             f = self._buffered[key] = BufferedFunction(self.integrator(n))
         return f
 
-    def _guard_min(self, n: int) -> BufferedFunction:
-        """The smallest guard at ``n`` points (one state a column, inputs shared)."""
-        key = ("gmin", n)
+    def _guard_min(self, n: int, X: np.ndarray) -> BufferedFunction:
+        """The smallest guard armed in the discrete state of ``X``, at ``n`` points (states as columns)."""
+        mode, brake = int(round(X[self.machine.i_mode])), int(round(X[self.machine.i_brake]))
+        key = ("gmin", n, mode, brake)
         f = self._buffered.get(key)
         if f is None:
-            mapped = self._gmin.map(f"guard_min_{n}", "serial", n, [2, 3], [])
+            mapped = self.machine.guard_min(mode, brake).map(f"guard_min_{n}", "serial", n, [2, 3], [])
             f = self._buffered[key] = BufferedFunction(mapped)
         return f
 
     def _offsets(self, log: EventLog) -> np.ndarray:
-        off = np.zeros(len(self.machine.specs))
-        off[list(log.disarmed)] = 1e30
-        return off
+        return self.machine.offsets(log)
 
     # -- inputs ---------------------------------------------------------------------------
     def _inputs(self, inputs: Mapping[str, Profile], t_abs: float, x: float, held_torque: float | None,
@@ -361,8 +357,9 @@ class HybridSimulator:
         if grid[-1] < t_end - 1e-12:
             grid = np.append(grid, t_end)
         n = len(grid)
-        run = _Run(grid, np.zeros((self.nx, n)), np.zeros((2, n)), np.zeros((self.nu, n)), np.zeros(n),
-                   EventLog(), time.perf_counter())
+        # rows as contiguous columns (column-major), as CasADi reads and writes them
+        run = _Run(grid, np.zeros((self.nx, n), order="F"), np.zeros((2, n), order="F"),
+                   np.zeros((self.nu, n), order="F"), np.zeros(n), EventLog(), time.perf_counter())
         try:
             self._simulate(run, initial, inputs, t_end, controller, sample_time)
         except (TireModelError, KeyboardInterrupt) as exc:
@@ -474,7 +471,7 @@ class HybridSimulator:
             xs, zs = self._call(run, n, X, Z, U, pos, h)
             taus = pos + h * np.arange(1, n + 1)
             taus[-1] = points[i + n - 1]
-            gmin = self._guard_min(n)(taus, xs, U, self._offsets(log))[0].ravel()
+            gmin = self._guard_min(n, X)(taus, xs, U, self._offsets(log))[0].ravel()
             bad = np.flatnonzero(gmin < -self.options.guard_tol)
             j = int(bad[0]) if bad.size else n
             run.store(xs, zs, U, taus, np.flatnonzero(is_row[i:i + j]))
@@ -484,7 +481,7 @@ class HybridSimulator:
                 continue
             # a guard crossed between point j - 1 (or pos) and point j: locate it, settle, restart there
             left = (pos, X, Z) if j == 0 else (taus[j - 1], xs[:, j - 1], zs[:, j - 1])
-            pos, X = self._locate(run, left, taus[j], xs[:, j], U)
+            pos, X = self._locate(run, left, taus[j], xs[:, j], U, zs[:, j])
             i += j
             run.stats["crossings"] += 1
             if run.stats["crossings"] > self.options.max_events:
@@ -499,31 +496,102 @@ class HybridSimulator:
         return X
 
     def _equal_steps(self, points: np.ndarray, i: int, pos: float, h: float) -> int:
-        """How many points from ``i`` on are ``h`` apart, rounded down to a power of two (up to ``chunk``)."""
+        """How many points from ``i`` on are ``h`` apart (up to ``chunk``): one IDAS call takes them all."""
         limit = min(self.options.chunk, len(points) - i)
         gaps = np.diff(points[i:i + limit])
         unequal = np.flatnonzero(np.abs(gaps - h) > 1e-9 * h)
-        n = int(unequal[0]) + 1 if unequal.size else limit
-        return 1 << (n.bit_length() - 1)
+        return int(unequal[0]) + 1 if unequal.size else limit
 
     def _locate(self, run: _Run, left: tuple[float, np.ndarray, np.ndarray], t_right: float, X_right: np.ndarray,
-                U: np.ndarray) -> tuple[float, np.ndarray]:
+                U: np.ndarray, Z_right: np.ndarray) -> tuple[float, np.ndarray]:
         """The first guard crossing in (left, t_right]: its time and the state just past it.
 
-        Regula falsi (Illinois) on the smallest guard, each trial state integrated
-        by IDAS from the left point; the bracket always keeps a crossed right end,
-        so the state returned has crossed.
+        The crossing is first estimated on the cubic Hermite interpolant of the
+        states at the two points (their derivatives from the DAE), then
+        bracketed by two IDAS integrations from the left point a hair either
+        side of the estimate. When the interpolant misjudges it, regula falsi
+        (Illinois) on IDAS's solution finds it in what is left of the bracket.
+        Either way the state returned has crossed.
         """
         tol = self.options.guard_tol
         ta, Xa, Za = left
-        gmin, offsets = self._guard_min(1), self._offsets(run.log)
+        gmin, offsets = self._guard_min(1, Xa), self._offsets(run.log)
 
         def f(X: np.ndarray, tau: float) -> float:
             return float(gmin(tau, X, U, offsets)[0][0, 0]) + tol
 
-        fa, tb, fb, Xb = f(Xa, ta), t_right, f(X_right, t_right), X_right
+        def at(tau: float) -> np.ndarray:
+            return self._call(run, 1, Xa, Za, U, ta, tau - ta, location=True)[0][:, 0]
+
+        fa = f(Xa, ta)
         if fa < 0:  # the left point has crossed already (only at a restart on an input jump): it is the event
             return ta, Xa
+        tb, fb, Xb = t_right, f(X_right, t_right), X_right
+        width = tb - ta
+        t_est = self._hermite_root(ta, Xa, Za, tb, X_right, Z_right, U, f, fa, fb)
+        if t_est is not None:
+            delta = max(self.options.time_tol * max(1.0, abs(run.log.t_segment + tb)), 1e-7 * width)
+            t_lo, t_hi = max(ta, t_est - delta), min(tb, t_est + delta)
+            X_hi = at(t_hi) if t_hi < tb else X_right
+            f_hi = f(X_hi, t_hi)
+            if f_hi < 0:
+                tb, fb, Xb = t_hi, f_hi, X_hi
+                if t_lo <= ta:
+                    return tb, Xb
+                f_lo = f(at(t_lo), t_lo)
+                if f_lo >= 0:
+                    return tb, Xb
+                tb, fb = t_lo, f_lo  # crossed earlier than the interpolant said
+                Xb = at(t_lo)
+            else:
+                ta, fa = t_hi, f_hi
+        return self._illinois(run, left, (ta, fa), (tb, fb, Xb), U, f)
+
+    def _hermite_root(self, ta: float, Xa: np.ndarray, Za: np.ndarray, tb: float, Xb: np.ndarray, Zb: np.ndarray,
+                      U: np.ndarray, f: Callable[[np.ndarray, float], float], fa: float, fb: float) -> float | None:
+        """Where the smallest guard crosses on the cubic Hermite interpolant of the states; None if it does not."""
+        ode = self._ode()
+        h = tb - ta
+        da = ode(ta, Xa, Za, U)[0].ravel() * h
+        db = ode(tb, Xb, Zb, U)[0].ravel() * h
+
+        def state(s: float) -> np.ndarray:  # s in [0, 1]
+            h00, h10, h01, h11 = 2 * s**3 - 3 * s**2 + 1, s**3 - 2 * s**2 + s, -2 * s**3 + 3 * s**2, s**3 - s**2
+            X = h00 * Xa + h10 * da + h01 * Xb + h11 * db
+            X[self.machine.i_mode], X[self.machine.i_brake] = Xa[self.machine.i_mode], Xa[self.machine.i_brake]
+            return X
+
+        lo, hi, f_lo, f_hi, kept = 0.0, 1.0, fa, fb, 0
+        for _ in range(60):
+            s = hi - f_hi * (hi - lo) / (f_hi - f_lo) if f_hi != f_lo else 0.5 * (lo + hi)
+            s = min(max(s, lo + 1e-3 * (hi - lo)), hi - 1e-3 * (hi - lo))
+            fs = f(state(s), ta + s * h)
+            if fs < 0:
+                hi, f_hi = s, fs
+                f_lo = f_lo / 2 if kept == -1 else f_lo
+                kept = -1
+            else:
+                lo, f_lo = s, fs
+                f_hi = f_hi / 2 if kept == 1 else f_hi
+                kept = 1
+            if (hi - lo) * h <= 0.1 * self.options.time_tol:
+                return ta + hi * h
+        return None
+
+    def _ode(self) -> BufferedFunction:
+        key: tuple[Any, ...] = ("ode",)
+        f = self._buffered.get(key)
+        if f is None:
+            ts, Xs, Zs, Us = (ca.SX.sym(n, k) for n, k in (("t", 1), ("X", self.nx), ("Z", 2), ("U", self.nu)))
+            f = self._buffered[key] = BufferedFunction(
+                ca.Function("plant_ode", [ts, Xs, Zs, Us], [self.model.dae(ts, Xs, Zs, Us)[0]]))
+        return f
+
+    def _illinois(self, run: _Run, left: tuple[float, np.ndarray, np.ndarray], a: tuple[float, float],
+                  b: tuple[float, float, np.ndarray], U: np.ndarray,
+                  f: Callable[[np.ndarray, float], float]) -> tuple[float, np.ndarray]:
+        """Regula falsi (Illinois) on IDAS's solution in the bracket a (not crossed) .. b (crossed)."""
+        (ta, fa), (tb, fb, Xb) = a, b
         kept = 0  # +1 / -1: the right / left end was kept last time (Illinois halves a twice-kept end's value)
         for _ in range(80):
             if tb - ta <= self.options.time_tol * max(1.0, abs(run.log.t_segment + tb)):
@@ -618,11 +686,13 @@ class HybridSimulator:
         sig: dict[str, np.ndarray] = {"t": np.asarray(run.grid[:n], dtype=float)}
         table = np.zeros((len(self._output_names), n))
         block = self._output_block()
+        views = [block.arg(i) for i in range(4)]
         for a in range(0, n, _BLOCK):
             b = min(n, a + _BLOCK)
-            pad = _BLOCK - (b - a)
-            cols = [np.pad(np.atleast_2d(arr[..., a:b]), [(0, 0), (0, pad)], mode="edge") for arr in (To, Xo, Zo, Uo)]
-            table[:, a:b] = block(*cols)[0][:, : b - a]
+            for view, arr in zip(views, (To[None, :], Xo, Zo, Uo)):
+                view[:, : b - a] = arr[:, a:b]
+                view[:, b - a:] = arr[:, b - 1:b]  # a short last block repeats its last row
+            table[:, a:b] = block.evaluate()[0][:, : b - a]
         vals = dict(zip(self._output_names, table))
         stored = vals.pop("E_stored")
         sig.update(vals)

@@ -24,6 +24,7 @@ from .modes import (
     GuardSpec,
     TireMode,
     Transition,
+    armed_in,
     guard_expressions,
     public_mode,
 )
@@ -110,6 +111,10 @@ class ModeMachine:
                              wheel_speed=v_tol / params.tire_radius)
         g = guard_expressions(self.specs, q, X[self.i_mode], X[self.i_brake], scales)
         self.guards = ca.Function("guards", [t, X, U], [g], ["t", "X", "U"], ["g"])
+        # the smallest armed guard of each discrete state: only its own indicators are computed
+        offset = ca.SX.sym("offset", len(self.specs))  # 1e30 disarms a guard for a segment
+        self._min_parts = (t, X, U, offset, q, scales)
+        self._min: dict[tuple[int, int], ca.Function] = {}
         self.names = tuple(s.name for s in self.specs)
         self._handlers: dict[Transition, Callable[..., np.ndarray]] = {
             Transition.BREAK_AWAY: self._break_away,
@@ -136,27 +141,39 @@ class ModeMachine:
         """The guard vector at one state."""
         return np.asarray(self.guards(t, X, U)).ravel()
 
+    def guard_min(self, mode: int, brake: int) -> ca.Function:
+        """(t, X, U, offset) -> the smallest guard armed in (mode, brake), each plus its offset."""
+        f = self._min.get((mode, brake))
+        if f is None:
+            t, X, U, offset, q, scales = self._min_parts
+            terms = [s.indicator(q, scales) + offset[i] for i, s in enumerate(self.specs) if armed_in(s, mode, brake)]
+            f = self._min[(mode, brake)] = ca.Function(
+                f"guard_min_m{mode}_b{brake}".replace("-", "n"), [t, X, U, offset],
+                [ca.mmin(ca.vertcat(*terms)) if terms else ca.SX(1.0)], ["t", "X", "U", "offset"], ["g_min"])
+        return f
+
     def index(self, transition: Transition) -> int | None:
         """Position in the guard vector of the (first) guard with ``transition``; None if the plant has none."""
         return next((i for i, s in enumerate(self.specs) if s.transition is transition), None)
 
-    def crossed(self, t: float, X: np.ndarray, U: np.ndarray, log: EventLog) -> list[int]:
-        """Indices of the guards crossed at (t, X, U), in the table's order.
+    def offsets(self, log: EventLog) -> np.ndarray:
+        """What is added to each guard before it is compared with ``-guard_tol``.
 
-        The stop guard is not armed at the run's start; after it, a state at
-        V_x = 0 exactly has stopped as well ("the first t > 0 with V_x <= 0").
+        1e30 for a guard disarmed in this segment; ``-2 * guard_tol`` for the stop
+        guard, so that V_x = 0 exactly has stopped too ("the first t > 0 with
+        V_x <= 0"); 0 for the others.
         """
-        g = self.guard_values(t, X, U)
-        out = []
-        for i, spec in enumerate(self.specs):
-            if i in log.disarmed:
-                continue
-            if spec.transition is Transition.STOP:
-                if log.t_segment + t > log.t0 and g[i] <= 0.0:
-                    out.append(i)
-            elif g[i] < -self.guard_tol:
-                out.append(i)
-        return out
+        off = np.zeros(len(self.specs))
+        stop = self.index(Transition.STOP)
+        if stop is not None:
+            off[stop] = -2 * self.guard_tol
+        off[list(log.disarmed)] = 1e30
+        return off
+
+    def crossed(self, t: float, X: np.ndarray, U: np.ndarray, log: EventLog) -> list[int]:
+        """Indices of the guards crossed at (t, X, U), in the table's order."""
+        g = self.guard_values(t, X, U) + self.offsets(log)
+        return [int(i) for i in np.flatnonzero(g < -self.guard_tol)]
 
     # -- settling -------------------------------------------------------------------------
     def settle(self, log: EventLog, t: float, X: np.ndarray, U: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

@@ -42,6 +42,7 @@ __all__ = [
     "GUARDS",
     "GuardScales",
     "guard_expressions",
+    "armed_in",
     "public_mode",
 ]
 
@@ -257,6 +258,12 @@ def _member(code: ca.SX, members: frozenset) -> ca.SX:
     for m in members:
         cond = ca.logic_or(cond, ca.fabs(code - int(m)) < 0.5)
     return cond
+
+
+def armed_in(spec: GuardSpec, mode: int, brake: int) -> bool:
+    """Whether ``spec`` is armed in the discrete state (mode, brake) (the numeric twin of ``_armed``)."""
+    return ((spec.modes is None or mode in {int(m) for m in spec.modes})
+            and (spec.brake is None or brake in {int(b) for b in spec.brake}))
 
 
 def guard_expressions(specs: tuple[GuardSpec, ...], quantities: Quantities, mode: ca.SX, brake: ca.SX,
