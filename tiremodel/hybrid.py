@@ -561,22 +561,9 @@ class HybridSimulator:
             X[self.machine.i_mode], X[self.machine.i_brake] = Xa[self.machine.i_mode], Xa[self.machine.i_brake]
             return X
 
-        lo, hi, f_lo, f_hi, kept = 0.0, 1.0, fa, fb, 0
-        for _ in range(60):
-            s = hi - f_hi * (hi - lo) / (f_hi - f_lo) if f_hi != f_lo else 0.5 * (lo + hi)
-            s = min(max(s, lo + 1e-3 * (hi - lo)), hi - 1e-3 * (hi - lo))
-            fs = f(state(s), ta + s * h)
-            if fs < 0:
-                hi, f_hi = s, fs
-                f_lo = f_lo / 2 if kept == -1 else f_lo
-                kept = -1
-            else:
-                lo, f_lo = s, fs
-                f_hi = f_hi / 2 if kept == 1 else f_hi
-                kept = 1
-            if (hi - lo) * h <= 0.1 * self.options.time_tol:
-                return ta + hi * h
-        return None
+        s, _, converged = illinois(lambda s: (f(state(s), ta + s * h), None), 0.0, fa, 1.0, fb, None,
+                                   0.1 * self.options.time_tol / h, clamp=1e-3)
+        return ta + s * h if converged else None
 
     def _ode(self) -> BufferedFunction:
         key: tuple[Any, ...] = ("ode",)
@@ -592,22 +579,13 @@ class HybridSimulator:
                   f: Callable[[np.ndarray, float], float]) -> tuple[float, np.ndarray]:
         """Regula falsi (Illinois) on IDAS's solution in the bracket a (not crossed) .. b (crossed)."""
         (ta, fa), (tb, fb, Xb) = a, b
-        kept = 0  # +1 / -1: the right / left end was kept last time (Illinois halves a twice-kept end's value)
-        for _ in range(80):
-            if tb - ta <= self.options.time_tol * max(1.0, abs(run.log.t_segment + tb)):
-                break
-            tm = tb - fb * (tb - ta) / (fb - fa) if fb != fa else 0.5 * (ta + tb)
-            tm = min(max(tm, ta + 0.01 * (tb - ta)), tb - 0.01 * (tb - ta))
+
+        def evaluate(tm: float) -> tuple[float, np.ndarray]:
             xs, _ = self._call(run, 1, left[1], left[2], U, left[0], tm - left[0], location=True)
-            fm = f(xs[:, 0], tm)
-            if fm < 0:
-                tb, fb, Xb = tm, fm, xs[:, 0]
-                fa = fa / 2 if kept == -1 else fa
-                kept = -1
-            else:
-                ta, fa = tm, fm
-                fb = fb / 2 if kept == 1 else fb
-                kept = 1
+            return f(xs[:, 0], tm), xs[:, 0]
+
+        tb, Xb, _ = illinois(evaluate, ta, fa, tb, fb, Xb,
+                             self.options.time_tol * max(1.0, abs(run.log.t_segment + tb)), clamp=0.01)
         return tb, Xb
 
     def _call(self, run: _Run, n: int, X: np.ndarray, Z: np.ndarray, U: np.ndarray, pos: float, h: float,
@@ -715,6 +693,50 @@ class HybridSimulator:
         stats["events"] = len(run.log.events)
         stats["wall_time_s"] = time.perf_counter() - run.wall
         return SimulationResult(sig, list(run.log.events), stats, success, message, diagnostics, tuple(columns))
+
+
+def illinois(evaluate: Callable[[float], tuple[float, Any]], a: float, fa: float, b: float, fb: float,
+             payload: Any, width: float, clamp: float, max_iter: int = 80) -> tuple[float, Any, bool]:
+    """Regula falsi with the Illinois modification on a bracket a (fa >= 0) .. b (fb < 0).
+
+    Parameters
+    ----------
+    evaluate : callable
+        t -> (f(t), payload): the function and what to keep with a crossed point.
+    a, fa, b, fb : float
+        The bracket and the function's values at its ends.
+    payload : any
+        What belongs to b.
+    width : float
+        The bracket width at which to stop.
+    clamp : float
+        A trial point stays this fraction of the bracket away from its ends.
+
+    Returns
+    -------
+    b : float
+        The crossed end of the final bracket.
+    payload : any
+        Its payload.
+    converged : bool
+        False when ``max_iter`` trials did not shrink the bracket to ``width``.
+    """
+    kept = 0  # +1 / -1: the right / left end was kept last time (Illinois halves a twice-kept end's value)
+    for _ in range(max_iter):
+        if b - a <= width:
+            return b, payload, True
+        m = b - fb * (b - a) / (fb - fa) if fb != fa else 0.5 * (a + b)
+        m = min(max(m, a + clamp * (b - a)), b - clamp * (b - a))
+        fm, pm = evaluate(m)
+        if fm < 0:
+            b, fb, payload = m, fm, pm
+            fa = fa / 2 if kept == -1 else fa
+            kept = -1
+        else:
+            a, fa = m, fm
+            fb = fb / 2 if kept == 1 else fb
+            kept = 1
+    return b, payload, b - a <= width
 
 
 def _round_significant(values: np.ndarray, digits: int = 12) -> np.ndarray:
