@@ -190,11 +190,14 @@ class HybridSimulator:
         self.nx = len(model.state_names)
         self.nu = model.n_inputs
         self._integrators: dict[int, ca.Function] = {}
-        # every output and the stored energy stacked in one matrix, evaluated on all rows at once
+        # every output and the stored energy stacked in one matrix, evaluated on all rows at once; the
+        # algebraic states of a row are its closed form (F_x and T of the mode), exact where IDAS's z is
+        # only as good as its last Newton iteration
         ts, Xs, Zs, Us = ca.SX.sym("t"), ca.SX.sym("X", self.nx), ca.SX.sym("Z", 2), ca.SX.sym("U", self.nu)
         self._output_names = list(model.outputs.name_out()) + ["E_stored"]
+        Z_rows = model.z_guess(ts, Xs, Us)
         self._stacked = ca.Function("stacked_outputs", [ts, Xs, Zs, Us],
-                                    [ca.vertcat(*model.outputs(ts, Xs, Zs, Us), model.stored_energy(Xs))])
+                                    [ca.vertcat(*model.outputs(ts, Xs, Z_rows, Us), model.stored_energy(Xs))])
         tau, P = ca.SX.sym("tau"), ca.SX.sym("P", 2)  # P: segment time at tau = 0 [s], step length [s]
         ode, alg = model.dae(P[0] + P[1] * tau, Xs, Zs, Us)
         self._dae = {"t": tau, "x": Xs, "z": Zs, "p": P, "u": Us, "ode": P[1] * ode, "alg": alg}
@@ -210,6 +213,8 @@ class HybridSimulator:
                 "abstolv": list(np.concatenate([self.model.abstol, [1e-9, 1e-9]]) * self.options.abstol_scale),
                 "max_num_steps": self.options.max_steps,
                 "calc_ic": True,
+                # z (F_x, T) follows x algebraically: its error is the Newton solve's, not the error test's
+                "suppress_algebraic": True,
             }
             F = ca.integrator(f"tire_idas_{n}", "idas", self._dae, 0.0, [float(k) for k in range(1, n + 1)], opts)
             self._integrators[n] = F

@@ -225,15 +225,19 @@ class _PlantBuilder:
     # -- helpers --------------------------------------------------------------------------
     def _unpack(self, t: ca.SX, X: ca.SX, U: ca.SX) -> dict[str, ca.SX]:
         s = {name: X[i] for i, name in enumerate(self.state_names)}
+        x_next, x_prev = U[2 * len(self.channels)], U[2 * len(self.channels) + 1]
         for k, ch in enumerate(self.channels):
-            if ch in self.distance_profiles:  # the piece of a profile over distance: offset + slope * x
-                s["in_" + ch] = U[2 * k] + U[2 * k + 1] * s["x"]
+            if ch in self.distance_profiles:
+                # the piece of a profile over distance, offset + slope * x, held beyond the piece's ends: IDAS
+                # steps past the breakpoint before the engine restarts it there, and must not meet the piece
+                # extrapolated (a road friction driven negative, clamped)
+                s["in_" + ch] = U[2 * k] + U[2 * k + 1] * ca.fmin(ca.fmax(s["x"], x_prev), x_next)
                 s["slope_" + ch] = ca.SX(0.0)  # only a rig's prescribed V_x/Omega slopes are used
             else:
                 s["in_" + ch] = U[2 * k] + U[2 * k + 1] * t
                 s["slope_" + ch] = U[2 * k + 1]
             s["start_" + ch] = U[2 * k]  # the value at the piece's start (over time)
-        s["x_next"], s["x_prev"] = U[2 * len(self.channels)], U[2 * len(self.channels) + 1]
+        s["x_next"], s["x_prev"] = x_next, x_prev
         if self.rig:
             s["V_x"] = s["in_V_x"]
             s["Omega"] = s["in_Omega"]
