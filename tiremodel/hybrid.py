@@ -11,7 +11,8 @@ How a run goes (tire-model.md, sections 6 and 11):
    that an input jump crossed switches the mode at that instant.
 3. IDAS integrates the DAE without event handling over a stretch of
    detection points (the output grid, subdivided so that no two points are
-   more than ``SolverOptions.check_step`` apart). Every guard of the mode
+   more than ``SolverOptions.check_step`` apart, a twentieth of the carcass's
+   period for a compliant tire). Every guard of the mode
    table is evaluated at every point. At the first point where one is crossed,
    the crossing is bracketed between that point and the one before and
    located by regula falsi (Illinois) on IDAS's solution, integrating from the
@@ -87,7 +88,10 @@ class SolverOptions:
         built, once, for each number of points a run asks for).
     check_step : float
         Largest distance between two detection points [s]: the guards are
-        evaluated at least this often, whatever the output step.
+        evaluated at least this often, whatever the output step; for a
+        compliant tire at most a twentieth of the carcass's natural period
+        (:attr:`PlantModel.natural_period`), so that no oscillation can take a
+        guard across zero and back between two points.
     guard_tol : float
         A guard (scaled to order one) counts as crossed below ``-guard_tol``.
     time_tol : float
@@ -101,7 +105,7 @@ class SolverOptions:
     reltol: float = 1e-9
     abstol_scale: float = 1.0
     chunk: int = 4096
-    check_step: float = 1e-3
+    check_step: float = 1e-2
     guard_tol: float = 1e-9
     time_tol: float = 1e-10
     max_events: int = 200000
@@ -429,7 +433,7 @@ class HybridSimulator:
                 # a row at the segment's start shows the state after the input's step (right-continuous)
                 U_row = self._inputs(inputs, ta, X[i_x], held, nudge=False)
                 U_row[-2:] = U[-2:]
-                run.store(X[:, None], np.asarray(self.model.z_guess(0.0, X, U_row)), U_row, np.zeros(1),
+                run.store(X[:, None], self.machine.z(0.0, X, U_row)[:, None], U_row, np.zeros(1),
                           np.zeros(1, dtype=int))
             end = tb + 1e-12 if s == len(bounds) - 2 else tb - 1e-9
             last = int(np.searchsorted(grid, end, side="right"))
@@ -449,7 +453,8 @@ class HybridSimulator:
         if not len(ends) or abs(ends[-1] - length) > 1e-12:
             ends, flags = np.append(ends, length), np.append(flags, False)
         starts = np.concatenate([[0.0], ends[:-1]])
-        parts = np.maximum(1, np.ceil((ends - starts) / self.options.check_step - 1e-9)).astype(int)
+        step = min(self.options.check_step, self.model.natural_period / 20)
+        parts = np.maximum(1, np.ceil((ends - starts) / step - 1e-9)).astype(int)
         if (parts == 1).all():
             return ends, flags
         owner = np.repeat(np.arange(len(ends)), parts)
@@ -464,7 +469,7 @@ class HybridSimulator:
         """Integrate one segment through ``points``, handling every guard crossing on the way."""
         log, machine = run.log, self.machine
         pos = 0.0
-        Z = np.asarray(self.model.z_guess(0.0, X, U)).ravel()
+        Z = self.machine.z(0.0, X, U)
         i = 0
         while i < len(points):
             h = points[i] - pos
@@ -497,7 +502,7 @@ class HybridSimulator:
             if log.stop is not None:
                 self._store_stop(run, U)
                 return X
-            Z = np.asarray(self.model.z_guess(pos, X, U)).ravel()
+            Z = self.machine.z(pos, X, U)
         return X
 
     def _equal_steps(self, points: np.ndarray, i: int, pos: float, h: float) -> int:
@@ -634,7 +639,7 @@ class HybridSimulator:
         run.grid = run.grid.copy()
         run.grid[i] = t_stop
         tau = t_stop - run.log.t_segment
-        run.store(X_stop[:, None], np.asarray(self.model.z_guess(tau, X_stop, U)), U, np.array([tau]),
+        run.store(X_stop[:, None], self.machine.z(tau, X_stop, U)[:, None], U, np.array([tau]),
                   np.zeros(1, dtype=int))
 
     def measure(self, X: np.ndarray, U: np.ndarray) -> dict[str, float]:

@@ -15,6 +15,7 @@ from dataclasses import dataclass, field
 import casadi as ca
 import numpy as np
 
+from .fastcall import BufferedFunction
 from .errors import ExtrapolationError, InconsistentStateError, SolverError, TireModelError
 from .modes import (
     GUARDS,
@@ -116,6 +117,10 @@ class ModeMachine:
         self._min_parts = (t, X, U, offset, q, scales)
         self._min: dict[tuple[int, int], ca.Function] = {}
         self.names = tuple(s.name for s in self.specs)
+        self._info, self._info_names = BufferedFunction(model.info), model.info.name_out()
+        self._guards = BufferedFunction(self.guards)
+        self._lock_reset, self._brake_lock = BufferedFunction(model.lock_reset), BufferedFunction(model.brake_lock)
+        self._stored, self._z = BufferedFunction(model.stored_energy), BufferedFunction(model.z_guess)
         self._handlers: dict[Transition, Callable[..., np.ndarray]] = {
             Transition.BREAK_AWAY: self._break_away,
             Transition.ENTER_BAND: self._enter_band,
@@ -135,11 +140,21 @@ class ModeMachine:
     # -- numeric views of the plant's functions -------------------------------------------
     def info(self, t: float, X: np.ndarray, U: np.ndarray) -> dict[str, float]:
         """The plant's mode quantities at (t, X, U), as floats."""
-        return {k: float(v) for k, v in self.model.info(t=t, X=X, U=U).items()}
+        values = self._info(t, X, U)
+        return {name: float(v[0, 0]) for name, v in zip(self._info_names, values)}
+
+    @staticmethod
+    def state_after(reset: BufferedFunction, X: np.ndarray) -> np.ndarray:
+        """The state a reset function (lock_reset, brake_lock) gives, as a new array."""
+        return reset(X)[0].ravel().copy()
+
+    def z(self, t: float, X: np.ndarray, U: np.ndarray) -> np.ndarray:
+        """The algebraic states of (t, X, U) in closed form (the plant's z_guess), as a new array."""
+        return self._z(t, X, U)[0].ravel().copy()
 
     def guard_values(self, t: float, X: np.ndarray, U: np.ndarray) -> np.ndarray:
         """The guard vector at one state."""
-        return np.asarray(self.guards(t, X, U)).ravel()
+        return self._guards(t, X, U)[0].ravel().copy()
 
     def guard_min(self, mode: int, brake: int) -> ca.Function:
         """(t, X, U, offset) -> the smallest guard armed in (mode, brake), each plus its offset."""
@@ -248,7 +263,7 @@ class ModeMachine:
         if torque < 0:
             trial = X.copy()
             trial[self.i_brake] = BrakeState.HELD
-            trial = np.asarray(self.model.brake_lock(trial)).ravel()
+            trial = self.state_after(self._brake_lock, trial)
             if abs(self.info(t, trial, U)["T_hold"]) <= -torque:
                 log.record(log.t_segment + t, "brake", X[self.i_mode], X[self.i_mode], spec.reason)
                 return trial
@@ -299,11 +314,11 @@ class ModeMachine:
             return X
         trial = X.copy()
         trial[self.i_mode] = TireMode.TRACTION
-        trial = np.asarray(self.model.lock_reset(trial)).ravel()
+        trial = self.state_after(self._lock_reset, trial)
         after = self.info(t, trial, U)
         if after["N_eff"] <= 0 or abs(after["F_req"]) > after["F_s"]:
             return X
-        lost = float(self.model.stored_energy(X)) - float(self.model.stored_energy(trial))
+        lost = float(self._stored(X)[0][0, 0]) - float(self._stored(trial)[0][0, 0])
         log.record(log.t_segment + t, "mode", X[self.i_mode], 0, "lock", lost)
         return trial
 
@@ -326,7 +341,7 @@ class ModeMachine:
                     f"set initial.wheel_speed = \"auto\" or start slipping"
                 )
             X[self.i_mode] = TireMode.TRACTION
-            X = np.asarray(self.model.lock_reset(X)).ravel()
+            X = self.state_after(self._lock_reset, X)
         else:
             side = self._slip_direction(0.0, X, U, prefer=_sign(v_s))
             if side is None:  # no slip side is consistent: the tire sticks
@@ -345,7 +360,7 @@ class ModeMachine:
         spec = next(s for s in self.specs if s.transition is Transition.WHEEL_STOPS)
         trial = X.copy()
         trial[self.i_brake] = BrakeState.HELD
-        trial = np.asarray(self.model.brake_lock(trial)).ravel()
+        trial = self.state_after(self._brake_lock, trial)
         hold = self.info(0.0, trial, U)["T_hold"]
         if abs(hold) <= -self.info(0.0, X, U)["T"]:
             log.record(log.t0, "brake", X[self.i_mode], X[self.i_mode], spec.reason)

@@ -158,6 +158,8 @@ class PlantModel:
     force_scale: float
     torque_scale: float
     capabilities: frozenset[str] = frozenset()
+    natural_period: float = math.inf
+    """Period of the fastest oscillation of the plant's states [s] (the carcass spring's; inf when rigid)."""
 
     @property
     def has_brake(self) -> bool:
@@ -411,7 +413,7 @@ class _PlantBuilder:
             distance_channels=tuple(ch for ch in self.channels if ch in self.distance_profiles), dae=dae,
             info=info, outputs=outputs, lock_reset=lock_reset, brake_lock=brake_lock,
             z_guess=z_guess, stored_energy=stored, abstol=abstol, force_scale=self.force_scale,
-            torque_scale=self.torque_scale, capabilities=frozenset(caps),
+            torque_scale=self.torque_scale, capabilities=frozenset(caps), natural_period=self._natural_period(),
         )
 
     def _can_lock(self) -> bool:
@@ -458,6 +460,20 @@ class _PlantBuilder:
 
     def _state(self, X: ca.SX, name: str) -> ca.SX:
         return X[self.state_names.index(name)] if name in self.state_names else ca.SX(0.0)
+
+    def _natural_period(self) -> float:
+        """2*pi*sqrt(m/k) for the lightest mass the carcass spring moves (inf without compliance)."""
+        if not self.compliance:
+            return math.inf
+        p = self.tire.params
+        masses = [self._spring_mass()]
+        if self.inertia:
+            masses.append(p.I_tire / p.tire_radius**2)
+        return 2 * math.pi * math.sqrt(min(masses) / p.k_longitudinal)
+
+    def _spring_mass(self) -> float:
+        """The mass [kg] the carcass spring moves at the rim (the axle inertia as a mass at the tread)."""
+        return math.inf
 
     def _stored_energy(self, X: ca.SX) -> ca.SX:
         """Energy held by the tire's own spring and tread ring [J]."""
@@ -527,6 +543,11 @@ class QuarterCar(_PlantBuilder):
 
     def _resistances(self, s: dict[str, ca.SX]) -> ca.SX:
         return self.hub_resistance(s["V_x"], s["in_N"])
+
+    def _spring_mass(self) -> float:
+        # the axle inertia as a mass at the rim, against the hub through the rolling tread: reduced mass
+        m_axle = self.vehicle.wheel_inertia / self.tire.params.tire_radius**2
+        return m_axle * self.vehicle.mass / (m_axle + self.vehicle.mass)
 
     def _rigid_required_force(self, s: dict[str, ca.SX], resist: ca.SX) -> ca.SX:
         # with the brake holding the wheel the hub must stand still: F_req balances the resistances
