@@ -481,9 +481,7 @@ class HybridSimulator:
             xs, zs = self._call(run, n, X, Z, U, pos, h)
             taus = pos + h * np.arange(1, n + 1)
             taus[-1] = points[i + n - 1]
-            gmin = self._guard_min(n, X)(taus, xs, U, self._offsets(log))[0].ravel()
-            bad = np.flatnonzero(gmin < -self.options.guard_tol)
-            j = int(bad[0]) if bad.size else n
+            j = self._first_crossed(X, U, taus, xs, self._offsets(log))
             run.store(xs, zs, U, taus, np.flatnonzero(is_row[i:i + j]))
             if j == n:
                 X, Z, pos = xs[:, -1], zs[:, -1], points[i + n - 1]
@@ -504,6 +502,27 @@ class HybridSimulator:
                 return X
             Z = self.machine.z(pos, X, U)
         return X
+
+    def _first_crossed(self, X: np.ndarray, U: np.ndarray, taus: np.ndarray, xs: np.ndarray,
+                       offsets: np.ndarray) -> int:
+        """Index of the first point of a stretch where a guard has crossed (``len(taus)`` if none).
+
+        Points closer than the detection step are looked at every so many
+        (the stretch's last always), and only around a crossing one by one.
+        """
+        n = len(taus)
+        step = min(self.options.check_step, self.model.natural_period / 20)
+        stride = max(1, int(step / (taus[1] - taus[0]) + 1e-9)) if n > 1 else 1
+        coarse = np.unique(np.append(np.arange(stride - 1, n, stride), n - 1))
+        g = self._guard_min(len(coarse), X)(taus[coarse], xs[:, coarse], U, offsets)[0].ravel()
+        bad = np.flatnonzero(g < -self.options.guard_tol)
+        if not bad.size:
+            return n
+        c = int(bad[0])
+        first = int(coarse[c - 1]) + 1 if c else 0
+        fine = np.arange(first, int(coarse[c]) + 1)
+        g = self._guard_min(len(fine), X)(taus[fine], xs[:, fine], U, offsets)[0].ravel()
+        return int(fine[np.flatnonzero(g < -self.options.guard_tol)[0]])
 
     def _equal_steps(self, points: np.ndarray, i: int, pos: float, h: float) -> int:
         """How many points from ``i`` on are ``h`` apart (up to ``chunk``): one IDAS call takes them all."""
