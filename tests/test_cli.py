@@ -32,32 +32,8 @@ REQUIRED = ["t", "x", "V_x", "Omega", "S", "F_x", "F_rr", "N", "mu_s", "mu_k", "
 
 
 # -- writing and reading files --------------------------------------------------------------
-def _toml_value(v: Any) -> str:
-    if isinstance(v, bool):
-        return "true" if v else "false"
-    if isinstance(v, (int, float)):
-        return repr(v)
-    if isinstance(v, str):
-        return json.dumps(v)
-    if isinstance(v, (list, tuple)):
-        return "[" + ", ".join(_toml_value(x) for x in v) + "]"
-    if isinstance(v, dict):
-        return "{ " + ", ".join(f"{k} = {_toml_value(x)}" for k, x in v.items()) + " }"
-    raise TypeError(type(v))
-
-
-def dump_toml(data: dict[str, Any]) -> str:
-    """A scenario dict as TOML: top-level scalars first, then one [section] per table."""
-    lines = [f"{k} = {_toml_value(v)}" for k, v in data.items() if not isinstance(v, dict)]
-    for name, sec in data.items():
-        if isinstance(sec, dict):
-            lines.append(f"\n[{name}]")
-            lines.extend(f"{k} = {_toml_value(v)}" for k, v in sec.items())
-    return "\n".join(lines) + "\n"
-
-
 # A quarter car rolling at 10 m/s, in traction, with a gentle drive torque; 0.2 s, 21 rows.
-from scenario_data import merged  # noqa: E402
+from scenario_data import dump_toml, merged  # noqa: E402
 
 BASE: dict[str, Any] = {
     "name": "base",

@@ -55,6 +55,7 @@ CLEAN = {
     "SLIP+ with v_s a location error below zero": {(3, "v_s"): -0.5 * V_SIGN},
     "kinetic force within rtol": {(3, "F_x"): 2800.0 * (1 + 0.5 * FORCE_RTOL)},
     "lifted with N <= 0": {(5, "N"): -20.0},
+    "lifted and spinning fast, F_x a round-off from zero": {(5, "F_x"): -1e-9, (5, "v_s"): 250.0},
     "signal model with mu_k = 0 slipping at v_s = 0": {(3, "mu_k"): 0.0, (3, "F_x"): 0.0, (3, "v_s"): 0.0},
     "traction inside the band": {(0, "v_s"): -0.9 * PARAMS.v_traction_threshold},
     "N exactly at F_vertical_threshold": {(0, "N"): 10.0, (0, "F_x"): 9.0},

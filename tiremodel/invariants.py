@@ -65,9 +65,12 @@ Tolerances (the defaults of the keyword arguments):
   threshold (the width of the band's own hysteresis) leaves a margin of a
   thousand while a missed reversal overshoots by orders of magnitude more
   within one output step.
-- power: the positive-work test allows F_x*v_s down to -(F_k + atol)*v_tol',
-  with v_tol' the slip-velocity tolerance above: the work rate friction does
-  at the largest force over the velocity error a located event may leave.
+- power: the positive-work test allows F_x*v_s down to
+  -(atol*|v_s| + (F_k + atol)*v_tol'), with v_tol' the slip-velocity
+  tolerance above: the work rate of the force error at the row's slip speed
+  (a lifted wheel spinning at 200 m/s with F_x = -1e-11 N does no work worth
+  the name) plus that of the largest force over the velocity error a located
+  event may leave.
 """
 
 from __future__ import annotations
@@ -162,7 +165,7 @@ def _rules(params: TireParameters, rtol: float, atol: float, v_rtol: float) -> l
         _Rule("friction limits", "F_s != mu_s*N_eff or F_k != mu_k*N_eff", bad_limits,
               _quote(F_s="N", F_k="N", mu_s="", mu_k="", N_eff="N")),
         _Rule("positive work", "friction does positive work while slipping",
-              lambda s: slipping(s) & (s["F_x"] * s["v_s"] < -(np.abs(s["F_k"]) + atol) * v_tol),
+              lambda s: slipping(s) & (s["F_x"] * s["v_s"] < -(atol * np.abs(s["v_s"]) + (s["F_k"] + atol) * v_tol)),
               _quote(F_x="N", v_s="m/s")),
         _Rule("missed reversal", "the mode's sign disagrees with v_s (a slip reversal missed)",
               lambda s: slipping(s) & loaded(s) & (s["mode"] * s["v_s"] < -v_tol),

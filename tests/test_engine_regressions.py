@@ -1,0 +1,198 @@
+"""The defects of issue 9 ("Defects found"), each as the scenario that showed it, run as ``tiremodel simulate`` runs it.
+
+Every case runs in the guarded worker of tests/guarded_run.py (a hang is a
+failure after a time limit, not a stuck suite) and is judged by
+:func:`guarded_run.problems`: no invariant of :mod:`tiremodel.invariants`
+broken on any row, the energy balance closed, x and V_x finite, and no error
+but the ones the case expects. A case that must run to its stop time also
+checks that it did; the absurd inputs of item 5 must end in a one-line
+TireModelError within a bound. Cases that fail on the engine of today are
+marked ``xfail`` one by one (strict=False), to be removed as the engine is
+fixed.
+"""
+
+from __future__ import annotations
+
+import csv
+from pathlib import Path
+from typing import Any
+
+import pytest
+
+from guarded_run import RUNNER, problems, report
+from scenario_data import dump_toml, merged
+from tiremodel.cli import main
+from tiremodel.scenario import load_scenario, parse_scenario
+
+ROOT = Path(__file__).resolve().parents[1]
+TRACTION = "Tire is initially in traction"
+SIGNAL = "Physical signal friction coefficients"
+ENGINE = "issue 9: engine defect"
+
+ABSURD_LIMIT = 5.0
+"""Seconds an absurd input may take to be refused [s]: a plausibility check answers at once, and the
+same scenarios at sane values run in a fifth of a second; the margin is for a loaded machine. (While
+the engine hangs on them, each case costs this long.)"""
+
+# the quarter car of the issue's reproductions: 400 kg, 1.2 kg*m^2, r = 0.31 m, 0.9 / 0.7
+BASE: dict[str, Any] = {
+    "tire": {"tire_radius": "0.31 m", "static_friction_coefficient": 0.9, "kinetic_friction_coefficient": 0.7,
+             "initial_traction_state": TRACTION},
+    "vehicle": {"mass": "400 kg", "wheel_inertia": "1.2 kg*m^2", "normal_force": "auto"},
+    "initial": {"speed": "10 m/s"},
+    "input": {"torque": 0.0},
+    "simulation": {"stop_time": "2 s", "output_step": "1 ms"},
+}
+
+REVERSAL = merged(BASE, tire={"enable_resistance": True}, vehicle={"drag_area": "0.6 m^2"},
+                  initial={"speed": "20 m/s"},
+                  input={"torque": {"t": [0, 0.5, 2, 2.2], "value": [0, 3000, 3000, -3000]}},
+                  simulation={"stop_time": "5 s"})
+LIFT_OFF = merged(BASE, vehicle={"normal_force": {"t": [0, 0.5, 0.6, 1.0, 1.1, 2],
+                                                  "value": [3922.66, 3922.66, 0, 0, 3922.66, 3922.66]}},
+                  input={"torque": -500.0})
+SIGNAL_BASE = merged(BASE, tire={"friction_model": SIGNAL, "static_friction_coefficient": None,
+                                 "kinetic_friction_coefficient": None},
+                     initial={"speed": "15 m/s"}, input={"torque": 500.0, "mu_static": 0.3})
+HELD_OVER_DISTANCE = merged(SIGNAL_BASE, input={"mu_kinetic": {"x": [0, 5], "value": [0.15, 0.25],
+                                                               "interpolation": "previous"}})
+MANY_HELD_STEPS = merged(SIGNAL_BASE, input={"mu_kinetic": {"x": [0.25 * k for k in range(200)],
+                                                            "value": [(0.15, 0.25)[k % 2] for k in range(200)],
+                                                            "interpolation": "previous"}})
+INERTIA = {"enable_compliance": True, "enable_inertia": True, "static_friction_coefficient": 0.1,
+           "kinetic_friction_coefficient": 0.08}
+MPC_INERTIA = merged(BASE, tire=INERTIA, initial={"speed": 0.0}, input={"torque": 1000.0},
+                     simulation={"stop_time": "0.5 s"}, controller={"type": "mpc", "sample_time": "10 ms"})
+# the open-loop case of item 4: initially slipping on a 3 % grade, traction rows above mu_s*N
+GRADE_INERTIA = merged(BASE, tire={"enable_compliance": True, "enable_inertia": True,
+                                   "initial_traction_state": "Tire is initially slipping"},
+                       vehicle={"grade": "3 %"}, initial={"speed": "5 m/s"}, input={"torque": 2500.0},
+                       simulation={"stop_time": "1 s"})
+BACKWARDS_STOP = merged(BASE, initial={"speed": "-1 m/s"}, simulation={"stop_when": "stopped"})
+BRAKE_TO_STOP = merged(BASE, initial={"speed": "20 m/s"}, input={"torque": -3000.0},
+                       simulation={"stop_time": "5 s", "stop_when": "stopped"})
+
+#  id: (scenario, where it must end: "stop time", "first step" (a stopped run that starts at or
+#  below rest: "the first t > 0 with V_x <= 0") or "" (wherever stop_when ends it))
+RUNS = {
+    "1 missed slip reversal": (REVERSAL, "stop time"),
+    "2 gradual lift-off": (LIFT_OFF, "stop time"),
+    "3 held mu_k step over distance while slipping": (HELD_OVER_DISTANCE, "stop time"),
+    "3 200 held mu_k steps over distance": (MANY_HELD_STEPS, "stop time"),
+    "4 compliance and tread inertia under the MPC": (MPC_INERTIA, "stop time"),
+    "7 rolling backwards with stop_when": (BACKWARDS_STOP, "first step"),
+    "7 braking to a stop with stop_when": (BRAKE_TO_STOP, ""),
+}
+FAILING_TODAY = {
+    "1 missed slip reversal", "2 gradual lift-off", "3 held mu_k step over distance while slipping",
+    "3 200 held mu_k steps over distance", "4 compliance and tread inertia under the MPC",
+    "7 rolling backwards with stop_when",
+}
+
+
+def cases(table: dict[str, Any], failing: set[str]) -> list[Any]:
+    """pytest params of ``table``, the ones in ``failing`` marked xfail (engine defects of today)."""
+    return [pytest.param(*v, id=k, marks=[pytest.mark.xfail(strict=False, reason=ENGINE)] if k in failing else [])
+            for k, v in table.items()]
+
+
+@pytest.mark.parametrize("data, end", cases(RUNS, FAILING_TODAY))
+def test_reproduction_runs_clean(data, end):
+    outcome = RUNNER.run(data)
+    found = problems(data, outcome)
+    res = outcome.result
+    scn = parse_scenario(data, "<regression>")
+    expected = {"stop time": scn.stop_time, "first step": scn.output_step}.get(end)
+    if expected is not None and res is not None and not found and abs(res.t[-1] - expected) > 1e-9:
+        found.append(f"the run ended at t = {res.t[-1]:.6g} s, not at {expected:g} s ({end})")
+    assert not found, report(data, found)
+
+
+@pytest.mark.xfail(strict=False, reason=ENGINE)
+def test_the_slip_reversal_fires_where_v_s_crosses_zero():
+    # item 1 (and 7: the reversal never fired in any test): v_s crosses 0 near t = 3.074 s
+    outcome = RUNNER.run(REVERSAL)
+    assert outcome.result is not None, outcome.message
+    reversals = [e.t for e in outcome.result.mode_changes if e.reason == "slip reversal"]
+    assert reversals and 3.07 < reversals[0] < 3.075, reversals
+
+
+ABSURD = {
+    "torque 1e300": merged(BASE, input={"torque": 1e300}),
+    "torque 1e100": merged(BASE, input={"torque": 1e100}),
+    "initial speed 1e300": merged(BASE, initial={"speed": 1e300}),
+}
+
+
+@pytest.mark.parametrize("data", cases({k: (v,) for k, v in ABSURD.items()}, set(ABSURD)))
+def test_absurd_input_is_refused_in_bounded_time(data):
+    # item 5: never hangs; a one-line TireModelError (a ScenarioError, a ParameterError or a SolverError)
+    outcome = RUNNER.run(data, time_limit=ABSURD_LIMIT)
+    assert outcome.error in ("ScenarioError", "ParameterError", "SolverError", "InconsistentStateError"), (
+        f"{outcome.error}: {outcome.message}\n\n{dump_toml(data)}")
+    assert "\n" not in outcome.message and outcome.message
+
+
+# item 6: a failure keeps what was computed. A table left under Error extrapolation is the failure
+# every engine must report: braking hard from 20 m/s drives the slip past the table's end (0.3).
+EXTRAPOLATION = merged(BASE, tire={"friction_model": "Table lookup kinetic friction coefficient",
+                                   "slip_vector": [0, 0.1, 0.3], "kinetic_friction_coefficient_vector": [0.8, 0.7, 0.6],
+                                   "friction_extrapolation_type": "Error", "kinetic_friction_coefficient": None},
+                       initial={"speed": "20 m/s"}, input={"torque": {"t": [0, 0.3], "value": [0, -3000]}})
+
+
+@pytest.mark.xfail(strict=False, reason=ENGINE)
+def test_a_failure_keeps_its_rows_and_says_so():
+    outcome = RUNNER.run(EXTRAPOLATION)
+    assert outcome.error == "ExtrapolationError", outcome.message
+    res = outcome.result
+    found = problems(EXTRAPOLATION, outcome, frozenset({"ExtrapolationError"}))
+    assert not found, report(EXTRAPOLATION, found)
+    assert res is not None and len(res) > 100  # the slip leaves the table well after 0.1 s
+    assert res.success is False
+
+
+@pytest.mark.xfail(strict=False, reason=ENGINE)
+def test_a_failed_simulate_writes_its_rows_and_events(tmp_path, capfd):
+    path = tmp_path / "extrapolation.toml"
+    path.write_text(dump_toml(EXTRAPOLATION))
+    out, events = tmp_path / "r.csv", tmp_path / "e.csv"
+    code = main(["simulate", str(path), "--out", str(out), "--events", str(events)])
+    # one line (scenario-format.md: bad input prints one line), beside CasADi's construction warning
+    err = [ln for ln in capfd.readouterr().err.strip().splitlines() if "Event support is experimental" not in ln]
+    assert code == 2 and len(err) == 1 and "t = " in err[0], err
+    with open(out) as fh:
+        rows = list(csv.DictReader(fh))
+    assert len(rows) > 100
+    with open(events) as fh:
+        assert next(csv.reader(fh)) == ["t", "from_mode", "to_mode", "reason"]
+
+
+# item 7: the test rig's energy balance (its hub work is not a state); item 8: IDAS's errors on shipped
+# scenarios, hidden by the silenced stderr. Every open-loop scenario that ships must run clean.
+SHIPPED = sorted(p for p in (ROOT / "scenarios").rglob("*.toml")
+                 if "controller" not in p.read_text() and "optimal_control" not in p.read_text())
+
+
+def shipped(failing: set[str]) -> list[Any]:
+    """The shipped open-loop scenario files as pytest params, the ones named in ``failing`` xfail."""
+    return [pytest.param(p, id=p.name, marks=[pytest.mark.xfail(strict=False, reason=ENGINE)]
+                         if p.name in failing else []) for p in SHIPPED]
+
+
+@pytest.mark.parametrize("path", shipped({"rig_slip_sweep_table.toml"}))
+def test_shipped_open_loop_scenario_runs_clean(path):
+    data = load_scenario(path).data
+    outcome = RUNNER.run(data)
+    found = problems(data, outcome)
+    assert not found, report(data, found)
+
+
+@pytest.mark.parametrize("path", shipped({"abs_dry_none.toml", "abs_snow_none.toml", "abs_wet_none.toml",
+                                          "launch_snow_none.toml", "wet_table_none.toml"}))
+def test_shipped_scenario_gives_no_idas_error(path):
+    # IDAS's own messages, which the command line hides: "tout too far back" and the like
+    outcome = RUNNER.run(load_scenario(path).data, how="raw")
+    assert not outcome.error, outcome.message
+    lines = [ln for ln in outcome.stderr.splitlines() if ln.strip() and "Event support is experimental" not in ln]
+    assert not lines, "\n".join(lines[:5])
