@@ -83,11 +83,7 @@ RUNS = {
     "7 rolling backwards with stop_when": (BACKWARDS_STOP, "first step"),
     "7 braking to a stop with stop_when": (BRAKE_TO_STOP, ""),
 }
-FAILING_TODAY = {
-    "1 missed slip reversal", "2 gradual lift-off", "3 held mu_k step over distance while slipping",
-    "3 200 held mu_k steps over distance", "4 compliance and tread inertia under the MPC",
-    "7 rolling backwards with stop_when",
-}
+FAILING_TODAY: set[str] = set()
 
 
 def cases(table: dict[str, Any], failing: set[str]) -> list[Any]:
@@ -108,7 +104,6 @@ def test_reproduction_runs_clean(data, end):
     assert not found, report(data, found)
 
 
-@pytest.mark.xfail(strict=False, reason=ENGINE)
 def test_the_slip_reversal_fires_where_v_s_crosses_zero():
     # item 1 (and 7: the reversal never fired in any test): v_s crosses 0 near t = 3.074 s
     outcome = RUNNER.run(REVERSAL)
@@ -124,7 +119,7 @@ ABSURD = {
 }
 
 
-@pytest.mark.parametrize("data", cases({k: (v,) for k, v in ABSURD.items()}, set(ABSURD)))
+@pytest.mark.parametrize("data", cases({k: (v,) for k, v in ABSURD.items()}, set()))
 def test_absurd_input_is_refused_in_bounded_time(data):
     # item 5: never hangs; a one-line TireModelError (a ScenarioError, a ParameterError or a SolverError)
     outcome = RUNNER.run(data, time_limit=ABSURD_LIMIT)
@@ -141,7 +136,6 @@ EXTRAPOLATION = merged(BASE, tire={"friction_model": "Table lookup kinetic frict
                        initial={"speed": "20 m/s"}, input={"torque": {"t": [0, 0.3], "value": [0, -3000]}})
 
 
-@pytest.mark.xfail(strict=False, reason=ENGINE)
 def test_a_failure_keeps_its_rows_and_says_so():
     outcome = RUNNER.run(EXTRAPOLATION)
     assert outcome.error == "ExtrapolationError", outcome.message
@@ -180,7 +174,7 @@ def shipped(failing: set[str]) -> list[Any]:
                          if p.name in failing else []) for p in SHIPPED]
 
 
-@pytest.mark.parametrize("path", shipped({"rig_slip_sweep_table.toml"}))
+@pytest.mark.parametrize("path", shipped(set()))
 def test_shipped_open_loop_scenario_runs_clean(path):
     data = load_scenario(path).data
     outcome = RUNNER.run(data)
@@ -188,8 +182,7 @@ def test_shipped_open_loop_scenario_runs_clean(path):
     assert not found, report(data, found)
 
 
-@pytest.mark.parametrize("path", shipped({"abs_dry_none.toml", "abs_snow_none.toml", "abs_wet_none.toml",
-                                          "launch_snow_none.toml", "wet_table_none.toml"}))
+@pytest.mark.parametrize("path", shipped(set()))
 def test_shipped_scenario_gives_no_idas_error(path):
     # IDAS's own messages, which the command line hides: "tout too far back" and the like
     outcome = RUNNER.run(load_scenario(path).data, how="raw")

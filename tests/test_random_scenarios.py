@@ -29,7 +29,6 @@ from __future__ import annotations
 
 from typing import Any
 
-import pytest
 from hypothesis import HealthCheck, Phase, given, settings
 from hypothesis import strategies as st
 
@@ -218,24 +217,21 @@ def check(data: dict[str, Any]) -> None:
     assert not found, report(data, found)
 
 
-ENGINE = pytest.mark.xfail(strict=False, reason="issue 9: engine defects")
 
-
-@ENGINE
 @settings(max_examples=100, **SETTINGS)
 @given(scenarios(FIXED))
 def test_random_fixed_friction(data):
     check(data)
 
 
-@ENGINE
+
 @settings(max_examples=100, **SETTINGS)
 @given(scenarios(TABLE))
 def test_random_table_friction(data):
     check(data)
 
 
-@ENGINE
+
 @settings(max_examples=100, **SETTINGS)
 @given(scenarios(SIGNAL))
 def test_random_signal_friction(data):

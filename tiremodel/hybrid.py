@@ -412,7 +412,9 @@ class HybridSimulator:
         i_x = self.model.index("x")
         held: float | None = 0.0 if controller is not None else None
         X = self._x0(initial, inputs)
-        log.inputs_at = lambda tau, Xs: self._inputs(inputs, log.t_segment + tau, float(Xs[i_x]), held)
+        # within a segment the pieces over time are the segment's (their time runs from its start); only the
+        # pieces over distance change, with x
+        log.inputs_at = lambda tau, Xs: self._inputs(inputs, log.t_segment, float(Xs[i_x]), held)
         i_stop = self.machine.index(Transition.STOP)
         for s, (ta, tb) in enumerate(zip(bounds[:-1], bounds[1:])):
             log.t_segment = ta

@@ -60,8 +60,8 @@ class EventLog:
     error : TireModelError or None
         The error that ended the run (a table left under Error extrapolation).
     inputs_at : callable
-        (segment time [s], X) -> U, the inputs at a state (the pieces of the
-        profiles over distance depend on x).
+        (segment time [s], X) -> U, the inputs at a state within the current
+        segment (the pieces of the profiles over distance depend on x).
     """
 
     t0: float = 0.0
@@ -240,7 +240,9 @@ class ModeMachine:
         if locked[self.i_mode] == TireMode.TRACTION:
             return locked
         new = self._slip_direction(t, X, U, prefer=-side)
-        if new is None or new == side:
+        if new is None:  # neither side agrees with itself (a massless compliant tread): the tread sticks
+            return self._try_lock(log, t, X, U, in_band_only=False)
+        if new == side:
             return X
         self._set_slip(t, X, U, new)
         log.record(log.t_segment + t, "mode", side, new, spec.reason)
@@ -305,12 +307,13 @@ class ModeMachine:
         if side * self.info(t, X, U)["v_s"] > self.params.v_traction_threshold:
             X[self.i_mode] = TireMode.slipping(side, in_band=False)
 
-    def _try_lock(self, log: EventLog, t: float, X: np.ndarray, U: np.ndarray) -> np.ndarray:
-        """Lock the tire if it is inside the band and the static limit can hold it."""
+    def _try_lock(self, log: EventLog, t: float, X: np.ndarray, U: np.ndarray,
+                  in_band_only: bool = True) -> np.ndarray:
+        """Lock the tire if it is inside the band (unless ``in_band_only`` is False) and the static limit holds it."""
         if not self.model.can_lock:
             return X
         before = self.info(t, X, U)
-        if abs(before["v_s"]) > self.params.v_traction_threshold * (1 + BAND_HYSTERESIS):
+        if in_band_only and abs(before["v_s"]) > self.params.v_traction_threshold * (1 + BAND_HYSTERESIS):
             return X
         trial = X.copy()
         trial[self.i_mode] = TireMode.TRACTION
