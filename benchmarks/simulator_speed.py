@@ -268,6 +268,7 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--repeats", type=int, default=5)
     ap.add_argument("--profile", action="store_true", help="print where the warm simulator's time goes, per case")
+    ap.add_argument("--markdown", action="store_true", help="also print the table as Markdown (for RESULTS.md)")
     args = ap.parse_args(argv)
     print(f"python {sys.version.split()[0]}, casadi {ca.__version__}, scipy {scipy.__version__}, "
           f"numpy {np.__version__}, {os.cpu_count()} CPUs, {_load()}; best of {args.repeats}\n")
@@ -277,6 +278,10 @@ def main(argv=None) -> int:
     print(hdr)
     print("-" * len(hdr))
     profiles = []
+    md = ["| scenario | output | rows | tiremodel cold (s) | tiremodel warm (s) | "
+          + " | ".join(f"{m} (s)" for m in METHODS)
+          + " | warm / fastest | cold / fastest | mode changes (tm / scipy) | largest difference in V_x (m/s) |",
+          "|---|---|" + "---:|" * (9 + len(METHODS) - 2)]
     for name, data in SCENARIOS.items():
         for step in ("1 ms", "10 ms"):
             d = {k: dict(v) for k, v in data.items()}
@@ -300,6 +305,9 @@ def main(argv=None) -> int:
             dV = float(np.nanmax(np.abs(y[0, :n] - res.V_x[:n])))
             ev_tm = len(res.mode_changes)
             ev_sp = sum(1 for _, kind in peer.events if kind in ("breakaway", "lock", "slip reversal"))
+            md.append(f"| {name} | {step} | {len(res)} | {cold:.4f} | {warm:.4f} | "
+                      + " | ".join(f"{times[m]:.4f}" for m in METHODS)
+                      + f" | {warm / fastest:.2f} | {cold / fastest:.2f} | {ev_tm} / {ev_sp} | {dV:.2e} |")
             print(f"{name:<22} {step:>6} {len(res):>6} {cold:>9.4f} {warm:>9.4f} "
                   + "".join(f"{times[m]:>9.4f}" for m in METHODS)
                   + f" {warm / fastest:>12.2f} {cold / fastest:>12.2f} {f'{ev_tm}/{ev_sp}':>12} {dV:>11.2e}")
@@ -310,6 +318,8 @@ def main(argv=None) -> int:
           "1e-9, V_x of RK45 and Radau from the last method run); ratios to the faster scipy method (< 1: tiremodel "
           "faster).\nevents: mode changes reported by tiremodel / breakaway, lock and reversal events of the peer; "
           "max|dV|: largest difference of V_x on the output grid.")
+    if args.markdown:
+        print("\n" + "\n".join(md))
     for title, text in profiles:
         print(f"\nprofile of the warm run, {title} (tottime, s):\n{text}")
     return 0
