@@ -10,7 +10,8 @@ sigma = +-1; friction brake turning in direction b = +-1 or holding (b = 0).
 
 Cases: (a) launches that break traction on a torque ramp and lock again when the
 torque falls; (b) brakings that break traction, stop the wheel on the brake,
-release it and lock the tire again. Rolling resistance and aerodynamic drag make
+release it and lock the tire again; (c) a spinning wheel braked hard, whose
+slip sweeps through the traction band and reverses before the brake holds it. Rolling resistance and aerodynamic drag make
 the hub dynamics nonlinear.
 
 Tolerances. The reference's RK4 error is far below 1e-8 relative at this step
@@ -90,13 +91,13 @@ class Reference:
         res = self.resist(v)
         T = self.demand(t)
         if brake == 0:  # wheel held: it only rolls with the hub at rest
-            F = res if tire == 0 else tire * self.mu_k(v, w) * N
+            F = res if tire == 0 else (1 if tire > 0 else -1) * self.mu_k(v, w) * N
             return F, R * F, res
         T_ax = T if T >= 0 else brake * T  # the brake acts against the rotation, b = sign(Omega)
         if tire == 0:
             F = (R * T_ax / J + res / M) / (1 / M + R**2 / J)  # keeps r dOmega/dt = dV/dt
         else:
-            F = tire * self.mu_k(v, w) * N
+            F = (1 if tire > 0 else -1) * self.mu_k(v, w) * N
         return F, T_ax, res
 
     def rhs(self, t, y, tire, brake):
@@ -115,45 +116,73 @@ class Reference:
         return tuple(yi + h / 6 * (a + 2 * b + 2 * c + d) for yi, a, b, c, d in zip(y, k1, k2, k3, k4))
 
     def guards(self, t, y, tire, brake) -> dict[str, float]:
-        """Positive while the modes hold (spec section 6 and the brake of section 8)."""
+        """Positive while the modes hold (spec section 6 and the brake of section 8).
+
+        ``tire``: 0 traction, +-1 slipping outside the band, +-2 slipping inside it (on the side of the sign).
+        """
         _, v, w = y
         F, _, _ = self.forces(t, y, tire, brake)
         T = self.demand(t)
+        side = 1 if tire > 0 else -1
+        v_s = R * w - v
         g = {}
         if tire == 0:
             g["breakaway"] = MU_S * N - abs(F)
+        elif abs(tire) == 1:
+            g["band"] = side * v_s - V_TOL
         else:
-            g["band"] = tire * (R * w - v) - V_TOL
+            g["reverse"] = side * v_s
+            g["leave"] = (1 + 1e-3) * V_TOL - side * v_s
+            g["lock"] = abs(self.forces(t, self.locked(y, brake), 0, brake)[0]) - (1 - 1e-6) * MU_S * N
         if brake != 0 and T < 0:
             g["wheel stops"] = brake * w
         if brake == 0:
             g["release"] = -T - abs(R * F)
         return g
 
+    @staticmethod
+    def locked(y, brake):
+        """The state after the plastic impulse of locking (momentum conserving), or onto a held wheel."""
+        x, v, w = y
+        vp = 0.0 if brake == 0 else (M * v + (J / R) * w) / (M + J / R**2)
+        return (x, vp, vp / R)
+
+    def try_lock(self, t, y, tire, brake):
+        locked = self.locked(y, brake)
+        F, _, _ = self.forces(t, locked, 0, brake)
+        if abs(F) > MU_S * N:
+            return y, tire, False
+        self.events.append((t, "lock"))
+        return locked, 0, True
+
     def transition(self, name, t, y, tire, brake):
         x, v, w = y
+        side = 1 if tire > 0 else -1
         if name == "breakaway":
             F, _, _ = self.forces(t, y, tire, brake)
-            tire = 1 if F > 0 else -1
-        elif name == "band":
-            # plastic impulse at the contact patch (momentum conserving), or onto a held wheel
-            vp = 0.0 if brake == 0 else (M * v + (J / R) * w) / (M + J / R**2)
-            locked = (x, vp, vp / R)
-            F, _, _ = self.forces(t, locked, 0, brake)
-            if abs(F) > MU_S * N:
-                raise NotImplementedError("slipping on inside the band: not needed by these cases")
-            y, tire = locked, 0
+            tire = 2 if F > 0 else -2
+            self.events.append((t, name))
+        elif name in ("band", "lock"):  # into the band, or the force falls to F_s inside it: lock if it holds
+            y, tire, _ = self.try_lock(t, y, 2 * side, brake)
+        elif name == "reverse":  # v_s through zero inside the band: lock, or slip on the other side
+            y, tire, ok = self.try_lock(t, y, tire, brake)
+            if not ok:
+                tire = -2 * side
+                self.events.append((t, "reversal"))
+        elif name == "leave":
+            tire = side
         elif name == "wheel stops":
             F, _, _ = self.forces(t, y, tire, 0)
             if abs(R * F) <= -self.demand(t):  # the brake can hold it
                 brake = 0
                 y = (x, 0.0 if tire == 0 else v, 0.0)
+                self.events.append((t, name))
             else:
                 brake = -brake
         elif name == "release":
             F, _, _ = self.forces(t, y, tire, 0)
             brake = 1 if -R * F > 0 else -1  # it turns the way the road force drives it
-        self.events.append((t, name))
+            self.events.append((t, name))
         return y, tire, brake
 
     def run(self, stops):
@@ -201,6 +230,10 @@ LAUNCH = ((0.0, 0.3, 0.5), (0.0, 1500.0, 300.0))
 # holding torque r mu_k N = 824 N*m, the brake releases, the wheel spins up, the tire relocks.
 BRAKE_RELEASE = ((0.0, 0.3, 0.6, 0.7), (0.0, -2000.0, -2000.0, -300.0))
 BRAKE_SHORT = ((0.0, 0.3, 0.4), (0.0, -1800.0, -200.0))
+# (c) a spinning wheel braked hard: 3000 N*m spins it (breakaway at 0.19 s), -3000 N*m from 2.2 s
+# sweeps v_s through the band and through zero (the slip reverses near 3.074 s), the brake then
+# stops the wheel and holds it: a locked-wheel skid to rest
+SPIN_THEN_BRAKE = ((0.0, 0.5, 2.0, 2.2), (0.0, 3000.0, 3000.0, -3000.0))
 
 CASES = {
     "launch-rolling-resistance": Case(LAUNCH, 2.0, 1.5, (0.1, 0.25, 0.4, 0.55, 0.6, 0.8, 1.5), c_rr=0.015),
@@ -209,10 +242,12 @@ CASES = {
     "brake-release": Case(BRAKE_RELEASE, 20.0, 2.0, (0.1, 0.25, 0.5, 0.65, 0.75, 1.0, 2.0)),
     "brake-release-resistance-drag": Case(BRAKE_RELEASE, 20.0, 2.0, (0.1, 0.25, 0.5, 0.65, 0.75, 1.0, 2.0),
                                           c_rr=0.015, drag_area=0.8),
+    "spin-brake-reversal": Case(SPIN_THEN_BRAKE, 20.0, 3.3, (0.1, 0.5, 2.0, 2.5, 3.05, 3.1, 3.2, 3.3),
+                                c_rr=0.015, drag_area=0.6),
 }
 PARAMS = list(CASES)
-IDAS_NAMES = {"breakaway": "breakaway", "band": "lock", "wheel stops": "brake locks wheel",
-              "release": "brake releases"}
+IDAS_NAMES = {"breakaway": "breakaway", "lock": "lock", "reversal": "slip reversal",
+              "wheel stops": "brake locks wheel", "release": "brake releases"}
 
 
 @functools.lru_cache(maxsize=None)
