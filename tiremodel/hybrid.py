@@ -516,22 +516,27 @@ class HybridSimulator:
         step = min(self.options.check_step, self.model.natural_period / 20)
         stride = max(1, int(step / (taus[1] - taus[0]) + 1e-9)) if n > 1 else 1
         coarse = np.unique(np.append(np.arange(stride - 1, n, stride), n - 1))
-        g = self._guard_min(len(coarse), X)(taus[coarse], xs[:, coarse], U, offsets)[0].ravel()
-        bad = np.flatnonzero(g < -self.options.guard_tol)
+        bad = np.flatnonzero(self._guards_at(X, U, taus, xs, coarse, offsets) < -self.options.guard_tol)
         if not bad.size:
             return n
         c = int(bad[0])
         first = int(coarse[c - 1]) + 1 if c else 0
         fine = np.arange(first, int(coarse[c]) + 1)
-        g = self._guard_min(len(fine), X)(taus[fine], xs[:, fine], U, offsets)[0].ravel()
-        return int(fine[np.flatnonzero(g < -self.options.guard_tol)[0]])
+        return int(fine[np.flatnonzero(self._guards_at(X, U, taus, xs, fine, offsets) < -self.options.guard_tol)[0]])
+
+    def _guards_at(self, X: np.ndarray, U: np.ndarray, taus: np.ndarray, xs: np.ndarray, cols: np.ndarray,
+                   offsets: np.ndarray) -> np.ndarray:
+        """The smallest armed guard at the points ``cols`` of a stretch (maps of few sizes: the last repeats)."""
+        size = _call_size(len(cols), up=True)
+        padded = np.concatenate([cols, np.full(size - len(cols), cols[-1])])
+        return self._guard_min(size, X)(taus[padded], xs[:, padded], U, offsets)[0].ravel()[: len(cols)]
 
     def _equal_steps(self, points: np.ndarray, i: int, pos: float, h: float) -> int:
-        """How many points from ``i`` on are ``h`` apart (up to ``chunk``): one IDAS call takes them all."""
+        """How many points from ``i`` on one IDAS call takes: ``h`` apart, up to ``chunk``, a size of ``_call_size``."""
         limit = min(self.options.chunk, len(points) - i)
         gaps = np.diff(points[i:i + limit])
         unequal = np.flatnonzero(np.abs(gaps - h) > 1e-9 * h)
-        return int(unequal[0]) + 1 if unequal.size else limit
+        return _call_size(int(unequal[0]) + 1 if unequal.size else limit)
 
     def _locate(self, run: _Run, left: tuple[float, np.ndarray, np.ndarray], t_right: float, X_right: np.ndarray,
                 U: np.ndarray, Z_right: np.ndarray) -> tuple[float, np.ndarray]:
@@ -768,6 +773,19 @@ def illinois(evaluate: Callable[[float], tuple[float, Any]], a: float, fa: float
             fb = fb / 2 if kept == 1 else fb
             kept = 1
     return b, payload, b - a <= width
+
+
+def _call_size(n: int, up: bool = False) -> int:
+    """``n`` rounded to one of few sizes (1..16, then 2**k and 1.5 * 2**k), down or ``up``.
+
+    Integrators and mapped functions are built once per size, so a run that
+    splits its stretches at many different points builds some 40 of each at most.
+    """
+    if n <= 16:
+        return n
+    p = 1 << (n.bit_length() - 1)
+    sizes = (p, p * 3 // 2, 2 * p)
+    return min(s for s in sizes if s >= n) if up else max(s for s in sizes if s <= n)
 
 
 def _round_significant(values: np.ndarray, digits: int = 12) -> np.ndarray:
