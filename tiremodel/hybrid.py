@@ -216,7 +216,7 @@ class HybridSimulator:
                 "reltol": self.options.reltol,
                 "abstolv": list(np.concatenate([self.model.abstol, [1e-9, 1e-9]]) * self.options.abstol_scale),
                 "max_num_steps": self.options.max_steps,
-                "calc_ic": False,  # z0 is the closed form of the mode: consistent already
+                "calc_ic": True,
                 # z (F_x, T) follows x algebraically: its error is the Newton solve's, not the error test's
                 "suppress_algebraic": True,
             }
