@@ -37,6 +37,7 @@ from __future__ import annotations
 
 import math
 import time
+from collections import deque
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from typing import Any
@@ -55,6 +56,9 @@ from .profiles import Basis, Profile
 from .results import EXTRA_COLUMNS, RESULT_COLUMNS, SimulationResult
 
 __all__ = ["SolverOptions", "InitialState", "HybridSimulator", "public_mode", "PLAUSIBLE"]
+
+ZENO_COUNT, ZENO_SPAN = 1000, 1e-4
+"""A run whose last ZENO_COUNT guard crossings fall within ZENO_SPAN [s] (relative to t) chatters without end."""
 
 MAX_RETRY_DEPTH = 8
 """A failed IDAS call is retried in smaller steps down to 2**-7 of its step before it is reported."""
@@ -108,7 +112,7 @@ class SolverOptions:
     check_step: float = 1e-2
     guard_tol: float = 1e-9
     time_tol: float = 1e-10
-    max_events: int = 200000
+    max_events: int = 100000
     max_steps: int = 20000
 
     def __post_init__(self) -> None:
@@ -151,8 +155,10 @@ class _Run:
     log: EventLog
     wall: float
     row: int = 0
+    recent_crossings: deque[float] = field(default_factory=lambda: deque(maxlen=ZENO_COUNT))
     stats: dict[str, int] = field(default_factory=lambda: {
-        "integrator_calls": 0, "failed_calls": 0, "crossings": 0, "location_calls": 0, "integrators_built": 0})
+        "integrator_calls": 0, "failed_calls": 0, "crossings": 0, "dips": 0, "location_calls": 0,
+        "integrators_built": 0})
 
     def store(self, X: np.ndarray, Z: np.ndarray, U: np.ndarray, tau: np.ndarray, cols: np.ndarray) -> None:
         """Append the points ``cols`` of a stretch (states as columns) as output rows."""
@@ -483,21 +489,19 @@ class HybridSimulator:
             xs, zs = self._call(run, n, X, Z, U, pos, h)
             taus = pos + h * np.arange(1, n + 1)
             taus[-1] = points[i + n - 1]
-            j = self._first_crossed(X, U, taus, xs, self._offsets(log))
+            j, right = self._first_crossed(run, (pos, X, Z), U, taus, xs, zs, self._offsets(log))
             run.store(xs, zs, U, taus, np.flatnonzero(is_row[i:i + j]))
             if j == n:
                 X, Z, pos = xs[:, -1], zs[:, -1], points[i + n - 1]
                 i += n
                 continue
-            # a guard crossed between point j - 1 (or pos) and point j: locate it, settle, restart there
+            # a guard crossed between point j - 1 (or pos) and ``right`` (point j, or a dip before it):
+            # locate it, settle, restart there
             left = (pos, X, Z) if j == 0 else (taus[j - 1], xs[:, j - 1], zs[:, j - 1])
-            pos, X = self._locate(run, left, taus[j], xs[:, j], U, zs[:, j])
+            pos, X = self._locate(run, left, *right, U)
             i += j
             run.stats["crossings"] += 1
-            if run.stats["crossings"] > self.options.max_events:
-                t_abs = log.t_segment + pos
-                raise SolverError(f"t = {t_abs:.6g} s: more than {self.options.max_events} guard crossings in one "
-                                  f"run; the inputs make the tire chatter", t_abs, "too many events")
+            self._bound_work(run, log.t_segment + pos)
             X, U = machine.settle(log, pos, X, U)
             if log.stop is not None:
                 self._store_stop(run, U)
@@ -505,31 +509,69 @@ class HybridSimulator:
             Z = self.machine.z(pos, X, U)
         return X
 
-    def _first_crossed(self, X: np.ndarray, U: np.ndarray, taus: np.ndarray, xs: np.ndarray,
-                       offsets: np.ndarray) -> int:
-        """Index of the first point of a stretch where a guard has crossed (``len(taus)`` if none).
+    def _bound_work(self, run: _Run, t_abs: float) -> None:
+        """Refuse a run whose crossings pile up: Zeno chatter, or more than ``max_events`` in all."""
+        recent = run.recent_crossings
+        recent.append(t_abs)
+        if len(recent) == recent.maxlen and recent[-1] - recent[0] <= ZENO_SPAN * max(1.0, abs(t_abs)):
+            reasons = sorted({e.reason for e in run.log.events[-20:]})
+            raise SolverError(
+                f"t = {t_abs:.6g} s: {recent.maxlen} guard crossings within {recent[-1] - recent[0]:.3g} s: the tire "
+                f"chatters without end (Zeno) between {', '.join(reasons) or 'its modes'}; the scenario drives the "
+                f"stick/slip machine where it has no solution that moves on", t_abs, "Zeno chatter")
+        if run.stats["crossings"] > self.options.max_events:
+            raise SolverError(f"t = {t_abs:.6g} s: more than {self.options.max_events} guard crossings in one "
+                              f"run; the inputs make the tire chatter", t_abs, "too many events")
 
-        Points closer than the detection step are looked at every so many
-        (the stretch's last always), and only around a crossing one by one.
+    def _first_crossed(self, run: _Run, start: tuple[float, np.ndarray, np.ndarray], U: np.ndarray,
+                       taus: np.ndarray, xs: np.ndarray, zs: np.ndarray,
+                       offsets: np.ndarray) -> tuple[int, tuple[float, np.ndarray, np.ndarray]]:
+        """The first point of a stretch where a guard has crossed, and the crossed state to locate it from.
+
+        Returns ``(j, (t, X, Z))``: point j is the first at or before which a
+        guard crossed, and (t, X, Z) a state past the crossing (point j itself,
+        or the bottom of a dip between points j - 1 and j). ``j = len(taus)``
+        when nothing crossed. A dip is a guard that goes below zero and back
+        between two points: it shows on the cubic Hermite interpolant of the
+        smallest guard through its values and rates at the points, and is
+        confirmed by integrating to the interpolant's lowest point.
         """
-        n = len(taus)
-        step = min(self.options.check_step, self.model.natural_period / 20)
-        stride = max(1, int(step / (taus[1] - taus[0]) + 1e-9)) if n > 1 else 1
-        coarse = np.unique(np.append(np.arange(stride - 1, n, stride), n - 1))
-        bad = np.flatnonzero(self._guards_at(X, U, taus, xs, coarse, offsets) < -self.options.guard_tol)
-        if not bad.size:
-            return n
-        c = int(bad[0])
-        first = int(coarse[c - 1]) + 1 if c else 0
-        fine = np.arange(first, int(coarse[c]) + 1)
-        return int(fine[np.flatnonzero(self._guards_at(X, U, taus, xs, fine, offsets) < -self.options.guard_tol)[0]])
+        n, tol = len(taus), self.options.guard_tol
+        t0, X0, Z0 = start
+        ts = np.concatenate([[t0], taus])
+        g, rate = self._guards_at(start[1], U, ts, np.column_stack([X0, xs]), offsets)
+        crossed = np.flatnonzero(g[1:] < -tol)
+        j_cross = int(crossed[0]) if crossed.size else n
+        # the interpolant on every interval up to the first crossing, at a few interior points
+        k = np.arange(min(j_cross, n))
+        if k.size:
+            h = ts[k + 1] - ts[k]
+            s = np.linspace(0.0, 1.0, 10)[1:-1, None]
+            cubic = ((2 * s**3 - 3 * s**2 + 1) * g[k] + (s**3 - 2 * s**2 + s) * h * rate[k]
+                     + (-2 * s**3 + 3 * s**2) * g[k + 1] + (s**3 - s**2) * h * rate[k + 1])
+            for c in np.flatnonzero((cubic < -tol).any(axis=0)):
+                t_dip = ts[c] + h[c] * s[int(np.argmin(cubic[:, c])), 0]
+                Xl, Zl = (X0, Z0) if c == 0 else (xs[:, c - 1], zs[:, c - 1])
+                xd, zd = self._call(run, 1, Xl, Zl, U, ts[c], t_dip - ts[c], location=True)
+                if self._guards_at(X0, U, np.array([t_dip]), xd, offsets)[0][0] < -tol:
+                    run.stats["dips"] += 1
+                    return int(c), (float(t_dip), xd[:, 0], zd[:, 0])
+        if j_cross == n:
+            return n, (float(taus[-1]), xs[:, -1], zs[:, -1])
+        return j_cross, (float(taus[j_cross]), xs[:, j_cross], zs[:, j_cross])
 
-    def _guards_at(self, X: np.ndarray, U: np.ndarray, taus: np.ndarray, xs: np.ndarray, cols: np.ndarray,
-                   offsets: np.ndarray) -> np.ndarray:
-        """The smallest armed guard at the points ``cols`` of a stretch (maps of few sizes: the last repeats)."""
-        size = _call_size(len(cols), up=True)
-        padded = np.concatenate([cols, np.full(size - len(cols), cols[-1])])
-        return self._guard_min(size, X)(taus[padded], xs[:, padded], U, offsets)[0].ravel()[: len(cols)]
+    def _guards_at(self, X: np.ndarray, U: np.ndarray, ts: np.ndarray, xs: np.ndarray,
+                   offsets: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The smallest guard armed in the discrete state of ``X`` and its rate, at the points (ts, xs).
+
+        Maps are built for few sizes: the last point is repeated up to the next.
+        """
+        m = len(ts)
+        size = _call_size(m, up=True)
+        pad = np.full(size - m, m - 1, dtype=int)
+        cols = np.concatenate([np.arange(m), pad])
+        g, rate = self._guard_min(size, X)(ts[cols], xs[:, cols], U, offsets)
+        return g.ravel()[:m].copy(), rate.ravel()[:m].copy()
 
     def _equal_steps(self, points: np.ndarray, i: int, pos: float, h: float) -> int:
         """How many points from ``i`` on one IDAS call takes: ``h`` apart, up to ``chunk``, a size of ``_call_size``."""
@@ -539,7 +581,7 @@ class HybridSimulator:
         return _call_size(int(unequal[0]) + 1 if unequal.size else limit)
 
     def _locate(self, run: _Run, left: tuple[float, np.ndarray, np.ndarray], t_right: float, X_right: np.ndarray,
-                U: np.ndarray, Z_right: np.ndarray) -> tuple[float, np.ndarray]:
+                Z_right: np.ndarray, U: np.ndarray) -> tuple[float, np.ndarray]:
         """The first guard crossing in (left, t_right]: its time and the state just past it.
 
         The crossing is first estimated on the cubic Hermite interpolant of the
@@ -554,7 +596,7 @@ class HybridSimulator:
         gmin, offsets = self._guard_min(1, Xa), self._offsets(run.log)
 
         def f(X: np.ndarray, tau: float) -> float:
-            return float(gmin(tau, X, U, offsets)[0][0, 0]) + tol
+            return float(gmin(tau, X, U, offsets)[0][0, 0]) + tol  # (the rate, its second output, unused)
 
         def at(tau: float) -> np.ndarray:
             return self._call(run, 1, Xa, Za, U, ta, tau - ta, location=True)[0][:, 0]

@@ -157,14 +157,28 @@ class ModeMachine:
         return self._guards(t, X, U)[0].ravel().copy()
 
     def guard_min(self, mode: int, brake: int) -> ca.Function:
-        """(t, X, U, offset) -> the smallest guard armed in (mode, brake), each plus its offset."""
+        """(t, X, U, offset) -> the smallest guard armed in (mode, brake), each plus its offset, and its rate.
+
+        The rate d/dt [1/s] is the smallest guard's along the DAE in this mode
+        (the algebraic states in closed form): the engine uses it to see a
+        guard that dips below zero and back between two detection points.
+        """
         f = self._min.get((mode, brake))
         if f is None:
             t, X, U, offset, q, scales = self._min_parts
-            terms = [s.indicator(q, scales) + offset[i] for i, s in enumerate(self.specs) if armed_in(s, mode, brake)]
+            Z = self.model.z_guess(t, X, U)
+            xdot = self.model.dae(t, X, Z, U)[0]
+            best, rate = ca.SX(1.0), ca.SX(0.0)
+            for i, s in enumerate(self.specs):
+                if not armed_in(s, mode, brake):
+                    continue
+                g = s.indicator(q, scales) + offset[i]
+                g_rate = ca.jacobian(g, t) + ca.jtimes(g, X, xdot)
+                smaller = g < best
+                best, rate = ca.if_else(smaller, g, best), ca.if_else(smaller, g_rate, rate)
             f = self._min[(mode, brake)] = ca.Function(
-                f"guard_min_m{mode}_b{brake}".replace("-", "n"), [t, X, U, offset],
-                [ca.mmin(ca.vertcat(*terms)) if terms else ca.SX(1.0)], ["t", "X", "U", "offset"], ["g_min"])
+                f"guard_min_m{mode}_b{brake}".replace("-", "n"), [t, X, U, offset], [best, rate],
+                ["t", "X", "U", "offset"], ["g_min", "rate"])
         return f
 
     def index(self, transition: Transition) -> int | None:
