@@ -14,10 +14,16 @@ fixed.
 from __future__ import annotations
 
 import csv
+import sys
 from pathlib import Path
 from typing import Any
 
 import pytest
+
+if sys.version_info >= (3, 11):
+    import tomllib
+else:  # pragma: no cover
+    import tomli as tomllib
 
 from guarded_run import RUNNER, problems, report
 from scenario_data import dump_toml, merged
@@ -189,3 +195,24 @@ def test_shipped_scenario_gives_no_idas_error(path):
     assert not outcome.error, outcome.message
     lines = [ln for ln in outcome.stderr.splitlines() if ln.strip() and "Event support is experimental" not in ln]
     assert not lines, "\n".join(lines[:5])
+
+
+# Scenarios the random search found (tests/test_random_scenarios.py and longer searches with other seeds),
+# minimised, one file each in tests/data/engine/ with what went wrong on its first line. Each must run
+# clean, or end in the error named here.
+ENGINE_CASES = sorted((ROOT / "tests" / "data" / "engine").glob("*.toml"))
+EXPECTED_ERROR = {
+    "compliant_unloading_zeno.toml": "SolverError",  # endless stick/slip chatter: refused, in bounded time
+    "extrapolation-partial-says-success.toml": "ExtrapolationError",
+    "rig-traction-start-error-names-initial.toml": "InconsistentStateError",
+}
+
+
+@pytest.mark.parametrize("path", ENGINE_CASES, ids=[p.name for p in ENGINE_CASES])
+def test_found_case_runs_clean(path):
+    data = tomllib.loads(path.read_text())
+    outcome = RUNNER.run(data)
+    found = problems(data, outcome, required=EXPECTED_ERROR.get(path.name, ""))
+    assert not found, f"{path.name}: {path.read_text().splitlines()[0]}\n" + report(data, found)
+    if path.name == "compliant_unloading_zeno.toml":
+        assert "Zeno" in outcome.message and "\n" not in outcome.message
