@@ -47,7 +47,7 @@ import numpy as np  # noqa: E402
 
 import mpc.closed_loop as closed_loop  # noqa: E402
 from tiremodel.runner import quiet_casadi, simulate  # noqa: E402
-from tiremodel.scenario import load_scenario, parse_scenario  # noqa: E402
+from scenarios.format import load_scenario, parse_scenario  # noqa: E402
 
 
 def default_files() -> list[Path]:

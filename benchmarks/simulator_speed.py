@@ -49,7 +49,7 @@ from scipy.integrate import solve_ivp  # noqa: E402
 
 from tiremodel.plants import GRAVITY  # noqa: E402
 from tiremodel.runner import build_simulator, quiet_casadi, simulate  # noqa: E402
-from tiremodel.scenario import parse_scenario  # noqa: E402
+from scenarios.format import parse_scenario  # noqa: E402
 
 TRACTION = "Tire is initially in traction"
 

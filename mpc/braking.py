@@ -12,6 +12,8 @@ key                    meaning                                                  
 ``smoothing_rise``     rise width of the smooth friction law [m/s]                 0.1 v_tol
 ``smoothing_decay``    decay width of the smooth friction law [m/s]                0.2 v_tol
 ``refine_tolerance``   target relative change of the objective between grids       0.001
+``traction_margin``    largest share of the static limit mu_s*N the plan may ask   0.995
+                       of the rolling tire, in (0.5, 1]
 =====================  ==========================================================  =================
 
 (v_tol is the tire's ``v_traction_threshold``.) The initial speed comes from
@@ -44,6 +46,18 @@ it and the flat kinetic law stationary points beyond. At the very last point
 carries no force at v_s = 0, so that is how it ends the deceleration or holds
 the car on a grade.
 
+Followable by the hybrid tire. The optimum of the smooth law sits at the peak
+of its force-slip curve, at F_s = mu_s*N itself; the hybrid tire, which sticks
+until the force it must carry exceeds F_s, breaks away at such a torque (played
+open loop, the unmargined dry optimum slips at t = 0 and slides on the kinetic
+coefficient). So the plan is kept inside a traction margin, as the MPC is: at
+every collocation point the road force that the planned torque asks of a
+rolling tire, the quarter car's own ``traction_force_required``, is at most
+``traction_margin`` times the static limit F_s. That is the hybrid model's
+breakaway guard with a margin, so the plan played on the hybrid plant
+(:meth:`BrakingProblem.replay`) stays in traction, and it costs a stop about
+1/traction_margin - 1 (0.5 % at the default) longer than the ideal.
+
 IPOPT solves the NLP (``print_level`` 0; the status is read from
 ``solver.stats()``, and a status other than success or acceptable raises
 :class:`~tiremodel.errors.SolverError`); the grid is then doubled, warm-started
@@ -69,6 +83,7 @@ inside the last phase for the same reason.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import time
 from collections.abc import Mapping
@@ -80,8 +95,9 @@ import numpy as np
 
 from tiremodel import GRAVITY, Tire
 from tiremodel.errors import ParameterError, ScenarioError, SolverError
-from tiremodel.profiles import Basis, Profile
+from tiremodel.profiles import Basis, Profile, ProfileInterpolation
 from tiremodel.results import EXTRA_COLUMNS, RESULT_COLUMNS, SimulationResult
+from tiremodel.runner import simulate
 from tiremodel.scenario import Scenario, read_section
 from tiremodel.units import Kind
 
@@ -95,6 +111,7 @@ OBJECTIVES = ("min_stopping_distance", "min_stopping_time")
 OPTIMAL_CONTROL_KEYS: dict[str, Kind | type] = {
     "objective": str, "max_brake_torque": Kind.TORQUE, "max_torque_rate": Kind.TORQUE_RATE, "intervals": int,
     "smoothing_rise": Kind.VELOCITY, "smoothing_decay": Kind.VELOCITY, "refine_tolerance": Kind.DIMENSIONLESS,
+    "traction_margin": Kind.DIMENSIONLESS,
 }
 """The keys of ``[optimal_control]`` with the kind of their values."""
 
@@ -110,8 +127,10 @@ IPOPT_OPTIONS: dict[str, Any] = {"print_level": 0, "sb": "yes", "tol": 1e-8, "ma
 
 ACCEPTED_STATUS = ("Solve_Succeeded", "Solved_To_Acceptable_Level")
 
-SIGNALS = RESULT_COLUMNS + tuple(c for c in EXTRA_COLUMNS if c != "brake")
-"""The columns of TRAJ.csv: those of ``simulate`` (without the brake state, which the smooth model has not)."""
+SIGNALS = tuple("slip_region" if c == "mode" else c for c in RESULT_COLUMNS) + tuple(
+    c for c in EXTRA_COLUMNS if c != "brake")
+"""The columns of TRAJ.csv: those of ``simulate``, but ``slip_region`` (0 while |v_s| <= v_traction_threshold,
+else the sign of v_s) for ``mode``, the hybrid tire's state, which the smooth model has not; no brake state."""
 
 
 @dataclass(frozen=True)
@@ -124,6 +143,7 @@ class BrakingConfig:
     intervals: int = 40
     widths: SmoothingWidths = field(default_factory=SmoothingWidths)
     refine_tolerance: float = 1e-3
+    traction_margin: float = 0.995
 
     def __post_init__(self) -> None:
         if self.objective not in OBJECTIVES:
@@ -136,6 +156,8 @@ class BrakingConfig:
             raise ParameterError("intervals", self.intervals, "must be a whole number from 4 to 2000")
         if not (0 < self.refine_tolerance < 0.1):
             raise ParameterError("refine_tolerance", self.refine_tolerance, "must be in (0, 0.1)")
+        if not (0.5 < self.traction_margin <= 1):
+            raise ParameterError("traction_margin", self.traction_margin, "must be in (0.5, 1]")
 
     @classmethod
     def from_scenario(cls, scn: Scenario) -> BrakingConfig:
@@ -147,6 +169,9 @@ class BrakingConfig:
         if scn.vehicle is None:
             raise ScenarioError("optimal_control: optimal braking needs the quarter car ([vehicle]), not the test rig",
                                 scn.file, "optimal_control")
+        if not scn.initial.speed > 0:
+            raise ScenarioError(f"initial.speed: {scn.initial.speed!r} m/s must be > 0 for a braking problem",
+                                scn.file, "initial.speed")
         values = read_section(raw, "optimal_control", OPTIMAL_CONTROL_KEYS, scn.file)
         if "max_brake_torque" not in values:
             raise ScenarioError("optimal_control.max_brake_torque: is required (a torque, such as \"2000 N*m\")",
@@ -167,8 +192,8 @@ class BrakingSolution:
     Attributes
     ----------
     signals : dict of str to numpy.ndarray
-        ``t, x, V_x, Omega, S, F_x, F_rr, N, mu_s, mu_k, mode, T, v_s, F_s, F_k`` at
-        the collocation points of the finest grid (SI units; ``mode`` 0 while
+        ``t, x, V_x, Omega, S, F_x, F_rr, N, mu_s, mu_k, slip_region, T, v_s, F_s, F_k`` at
+        the collocation points of the finest grid (SI units; ``slip_region`` 0 while
         |v_s| <= v_traction_threshold, else the sign of v_s).
     summary : dict
         ``objective, stopping_distance_m, stopping_time_s, status, solve_time_s,
@@ -230,7 +255,7 @@ class _Collocation:
         lo_x = edges[phase]
         hi_x = edges[np.asarray(phase) + 1] - 1e-9  # the breakpoint itself belongs to the next piece
         starts = ca.horzcat(ca.DM(p0), P[:, DEGREE - 1:npts - 1:DEGREE])
-        res, omega, torque = interval.map(n)(starts, P, H, T0, ca.DM(lo_x).T, ca.DM(hi_x).T)
+        res, omega, torque, margins = interval.map(n)(starts, P, H, T0, ca.DM(lo_x).T, ca.DM(hi_x).T)
         times = ca.vec(ca.repmat(T0, DEGREE, 1) + ca.mtimes(ca.DM(tau_c), H))
         g: list[ca.MX] = []
         bounds: list[tuple[float, float]] = []
@@ -244,6 +269,8 @@ class _Collocation:
         constrain(omega[:, :-1], 0.0, ca.inf)
         T = torque.T
         constrain(T, -1.0, 0.0)
+        # the torque asks a rolling tire for at most traction_margin * F_s (followable by the hybrid tire)
+        constrain(margins, 0.0, ca.inf)
         self.released = cfg.max_torque_rate is not None
         if cfg.max_torque_rate is not None:
             # from released (T = 0 at t = 0), |dT/dt| <= max_torque_rate between consecutive points
@@ -325,13 +352,13 @@ def _interval_function(pb: BrakingProblem, tau_c: np.ndarray) -> ca.Function:
     """One collocation interval as an SX function: the grid maps it, so its derivatives are built once.
 
     (start [3], pts [3 x DEGREE], h, t0, lo, hi) -> (residuals of x and V_x [2 x DEGREE], Omega >= 0
-    [1 x DEGREE], T [1 x DEGREE]), all normalised; h and t0 are the interval's duration and start, [lo, hi]
+    [1 x DEGREE], T [1 x DEGREE], traction margins >= 0 [2 x DEGREE]), all normalised; h and t0 are the interval's duration and start, [lo, hi]
     the stretch of road (normalised x) its phase reads the profiles on.
     """
     C = _derivative_matrix(tau_c)
     start, pts = ca.SX.sym("start", 3), ca.SX.sym("pts", 3, DEGREE)
     h, t0, lo, hi = (ca.SX.sym(name) for name in ("h", "t0", "lo", "hi"))
-    residuals, omega, torque = [], [], []
+    residuals, omega, torque, margins = [], [], [], []
     nodes = [start] + [pts[:, j] for j in range(DEGREE)]
     for j in range(1, DEGREE + 1):
         t = (t0 + tau_c[j - 1] * h) * pb.t_ref
@@ -342,8 +369,9 @@ def _interval_function(pb: BrakingProblem, tau_c: np.ndarray) -> ca.Function:
         torque.append(T)
         residuals.append(slope[:2] - (f0[:2] + (f1[:2] - f0[:2]) * T))  # in d(Y/scale)/d(t/t_ref)
         omega.append(pb.omega_normalised(nodes[j]))
+        margins.append(pb.traction_margins(road, T, t))
     return ca.Function("interval", [start, pts, h, t0, lo, hi],
-                       [ca.horzcat(*residuals), ca.horzcat(*omega), ca.horzcat(*torque)])
+                       [ca.horzcat(*residuals), ca.horzcat(*omega), ca.horzcat(*torque), ca.horzcat(*margins)])
 
 
 def _derivative_matrix(tau_c: np.ndarray) -> np.ndarray:
@@ -379,9 +407,6 @@ class BrakingProblem:
         self.config = cfg = BrakingConfig.from_scenario(scn)
         assert scn.vehicle is not None
         self.v0 = v0 = scn.initial.speed
-        if not v0 > 0:
-            raise ScenarioError(f"initial.speed: {v0!r} m/s must be > 0 for a braking problem", scn.file,
-                                "initial.speed")
         self.tire = Tire(scn.tire)
         self.model = SmoothQuarterCar(self.tire, scn.vehicle, cfg.widths)
         self.notes = [f"{scn.file}: the smooth model is rigid: tire compliance and tread inertia are left out"] \
@@ -446,6 +471,13 @@ class BrakingProblem:
         scale = ca.DM([self.x_ref, self.v0, self.vs_ref])
         dyn = self.rhs(yn * scale, Tn * self.config.max_brake_torque, tt) * self.t_ref / scale
         self.rhs_normalised = ca.Function("braking_rhs_n", [yn, Tn, tt], [dyn])
+        # margin*F_s -/+ the road force the torque asks of a rolling tire, by m*g: both >= 0 within the margin
+        F_ref = self.scenario.vehicle.mass * GRAVITY  # type: ignore[union-attr]
+        limits = ca.Function("traction_limits", [y, T, t], [F_s, m.traction_force_required(V, T, N)])
+        Fs_n, Freq_n = (f / F_ref for f in limits(yn * scale, Tn * self.config.max_brake_torque, tt))
+        margin = self.config.traction_margin
+        self.traction_margins = ca.Function("traction_margins_n", [yn, Tn, tt],
+                                            [ca.vertcat(margin * Fs_n + Freq_n, margin * Fs_n - Freq_n)])
         self.omega_normalised = ca.Function("wheel_speed_n", [yn],
                                             [self.omega(yn * scale) * self.scenario.tire.tire_radius / self.v0])
         self._scale = np.array([self.x_ref, self.v0, self.vs_ref])
@@ -538,7 +570,7 @@ class BrakingProblem:
         The guess integrates the hub forward (explicit Euler, t_ref/400 steps)
         with the road force the brake asks for in traction, the quarter car's
         ``traction_force_required`` (affine in the torque), at the torque that
-        asks the static limit F_s of the road, within max_brake_torque and
+        asks traction_margin times the static limit F_s of the road, within max_brake_torque and
         ramped at max_torque_rate; the slip is the one at which the smooth law
         carries that force, at most 99.9 % of F_s, just below the peak of the
         force-slip curve. Normalised, as :meth:`solve` takes a warm start.
@@ -550,7 +582,7 @@ class BrakingProblem:
         rows = []
         while V > 0 and t < 100 * self.t_ref:
             F_s, R, free, unit = (float(v) for v in self._guess_forces(t, x, V))
-            T = max((-F_s - free) / (unit - free), -cfg.max_brake_torque)
+            T = max((-cfg.traction_margin * F_s - free) / (unit - free), -cfg.max_brake_torque)
             if cfg.max_torque_rate is not None:
                 T = max(T, -cfg.max_torque_rate * t)
             F = max(free + (unit - free) * T, -0.999 * F_s)
@@ -618,7 +650,7 @@ class BrakingProblem:
         sig: dict[str, np.ndarray] = {"t": t, "x": Y[0], "V_x": Y[1], "T": T}
         sig.update({name: np.asarray(v).ravel() for name, v in zip(self.outputs.name_out(), out)})
         v_tol = self.scenario.tire.v_traction_threshold
-        sig["mode"] = np.where(np.abs(sig["v_s"]) <= v_tol, 0, np.sign(sig["v_s"])).astype(int)
+        sig["slip_region"] = np.where(np.abs(sig["v_s"]) <= v_tol, 0, np.sign(sig["v_s"])).astype(int)
         summary = {
             "objective": self.config.objective,
             "stopping_distance_m": float(Y[0, -1]),
@@ -626,15 +658,51 @@ class BrakingProblem:
             "status": levels[-1]["status"],
             "solve_time_s": float(sum(lv["solve_time_s"] for lv in levels)),
             "iterations": int(sum(lv["iterations"] for lv in levels)),
+            "v0_m_s": self.v0,
+            "mu_s": self.coefficients_at_start()[0],
+            "mu_k": self.coefficients_at_start()[1],
             "ideal_distance_m": self.ideal_distance,
             "locked_wheel_distance_m": self.locked_wheel_distance,
             "discretisation_error_estimate": error,
             "intervals": levels[-1]["intervals"],
             "wall_time_s": wall,
             "levels": levels,
+            "traction_margin": self.config.traction_margin,
             "notes": list(self.notes),
         }
         return BrakingSolution(sig, summary, warm)
+
+    # -- the plan on the truth -------------------------------------------------------------------
+    def replay_scenario(self, solution: BrakingSolution) -> Scenario:
+        """The scenario with the plan's torque as its ``[input]`` torque, to be played on the hybrid plant.
+
+        The torque is the plan's at its collocation points (and at t = 0),
+        linear between them, up to the last point before the stop; that one
+        holds until the car stops (at the instant of stopping, V_x = 0, the
+        smooth law carries no force and the plan's torque there falls to
+        nothing; the hybrid brake, released before the hub has stopped, would
+        let the car creep on). The run stops when the car does, at the latest
+        at twice the plan's stopping time (or the scenario's stop_time, if
+        longer).
+        """
+        t, T = solution.signals["t"], solution.signals["T"]
+        keep = np.concatenate([[True], np.diff(t) > 0])  # a profile's breakpoints do not repeat
+        keep[-1] = False  # the instant of stopping
+        torque = Profile(tuple(map(float, t[keep])), tuple(map(float, T[keep])), ProfileInterpolation.LINEAR,
+                         Basis.TIME)
+        scn = self.scenario
+        stop = max(scn.stop_time, 2.0 * float(t[-1]))
+        return dataclasses.replace(scn, inputs={**scn.inputs, "T": torque}, stop_time=stop, stop_when_stopped=True)
+
+    def replay(self, solution: BrakingSolution) -> SimulationResult:
+        """The plan played open loop on the hybrid IDAS plant (``TRAJ.hybrid.csv``): the truth it is judged by.
+
+        Raises
+        ------
+        SolverError, ExtrapolationError
+            From the hybrid simulation, with the partial result attached.
+        """
+        return simulate(self.replay_scenario(solution))
 
 
 def solve_scenario(scn: Scenario, warm_start: BrakingSolution | None = None) -> BrakingSolution:

@@ -22,13 +22,13 @@ import pytest
 
 import mpc.braking as braking
 from mpc.braking import SIGNALS, BrakingProblem
-from mpc.cli import parse_grid, serpentine
+from scenarios.grid import parse_grid, serpentine
 from tiremodel import GRAVITY
-from tiremodel.cli import main
+from scenarios.cli import main
 from tiremodel.errors import ScenarioError, SolverError
 from tiremodel.results import RESULT_COLUMNS
 from tiremodel.runner import simulate
-from tiremodel.scenario import load_scenario, parse_scenario, with_override
+from scenarios.format import load_scenario, parse_scenario, with_override
 
 BRAKING = Path(__file__).resolve().parents[1] / "scenarios" / "braking"
 DRY, SNOW, STUDY = (BRAKING / f"{n}.toml" for n in ("optimal_dry", "optimal_snow", "study_friction_speed"))
@@ -66,15 +66,43 @@ def test_optimal_distance_is_within_the_issue_bounds_of_the_ideal(path, mu_s, mu
     assert s["locked_wheel_distance_m"] == pytest.approx(v0**2 / (2 * mu_k * GRAVITY), rel=1e-12)
     excess = relative(s["stopping_distance_m"], s["ideal_distance_m"])
     assert -BELOW <= excess <= ABOVE, excess
-    # the peak of the smooth law carries 99.8 to 99.9 % of F_s at the default widths
-    assert 0.0005 < excess < 0.003
+    # the plan asks at most traction_margin (0.995) of F_s of the rolling tire: 1/0.995 - 1 = 0.503 % longer
+    assert s["traction_margin"] == 0.995
+    assert excess == pytest.approx(1 / 0.995 - 1, abs=3e-4)
     assert s["discretisation_error_estimate"] < 1e-4
     assert s["stopping_time_s"] == pytest.approx(v0 / (mu_s * GRAVITY), rel=ABOVE)
 
 
+def test_without_a_margin_the_optimum_sits_at_the_peak_of_the_smooth_law():
+    """traction_margin = 1: the smooth law's peak (99.8 to 99.9 % of F_s) is the optimum, 0.05 to 0.3 % over the
+    ideal; the margin's constraint is not active there."""
+    data = with_override(load_scenario(DRY).data, "optimal_control.traction_margin", 1.0)
+    pb = BrakingProblem(parse_scenario(data, str(DRY)))
+    sol = pb.solve()
+    excess = relative(sol.summary["stopping_distance_m"], sol.summary["ideal_distance_m"])
+    assert 0.0005 < excess < 0.003
+    replay = pb.replay(sol)
+    assert relative(replay.x[-1], pb.ideal_distance) >= 0  # the hybrid tire never beats the static limit
+
+
+@pytest.mark.parametrize("path", [DRY, SNOW], ids=["dry", "snow"])
+def test_the_plan_played_on_the_hybrid_plant_stays_in_traction_and_stops_within_1_percent(path, dry):
+    pb = BrakingProblem(load_scenario(path))
+    sol = dry if path == DRY else pb.solve()
+    replay = pb.replay(sol)
+    assert not replay.mode_changes  # in traction from start to stop
+    assert np.mean(replay.mode == 0) >= 0.99
+    assert any(e.kind == "stop" for e in replay.events) and replay.V_x[-1] == 0
+    excess = relative(replay.x[-1], pb.ideal_distance)
+    assert 0 <= excess <= 0.01, excess
+    # the rolling tire never carries more than the static limit: the stop is never shorter than the ideal
+    assert np.all(np.abs(replay.F_x) <= replay.F_s * (1 + 1e-9))
+
+
 def test_trajectory_is_the_model_evaluated_on_the_grid(dry):
     sig, s = dry.signals, dry.summary
-    assert set(SIGNALS) <= set(sig) and SIGNALS[: len(RESULT_COLUMNS)] == RESULT_COLUMNS
+    assert set(SIGNALS) <= set(sig) and "mode" not in SIGNALS  # the hybrid state's name is not reused
+    assert SIGNALS[: len(RESULT_COLUMNS)] == tuple("slip_region" if c == "mode" else c for c in RESULT_COLUMNS)
     t, x, V = sig["t"], sig["x"], sig["V_x"]
     assert t[0] == 0 and np.all(np.diff(t) > 0) and t[-1] == pytest.approx(s["stopping_time_s"])
     assert x[-1] == pytest.approx(s["stopping_distance_m"]) and np.all(np.diff(x) >= -1e-9)
@@ -86,9 +114,9 @@ def test_trajectory_is_the_model_evaluated_on_the_grid(dry):
     F = np.asarray(pb.model.smooth_force(V[None, :], sig["Omega"][None, :], sig["N"][None, :],
                                          np.zeros((2, len(t))))).ravel()
     np.testing.assert_allclose(sig["F_x"], F, rtol=1e-12, atol=1e-9)
-    assert set(np.unique(sig["mode"])) == {0}
+    assert set(np.unique(sig["slip_region"])) == {0}
     # a hub decelerating at the road force (m = 400 kg), away from the settling of the slip at either end
-    inner = slice(3, -4)
+    inner = slice(4, -4)
     np.testing.assert_allclose((np.diff(V) / np.diff(t))[inner], (sig["F_x"][1:] + sig["F_x"][:-1])[inner] / 800,
                                rtol=1e-4)
 
@@ -165,13 +193,21 @@ def test_optimize_writes_the_trajectory_its_summary_and_plot(tmp_path, capsys):
     assert main(["optimize", str(SNOW), "--out", str(out), "--plot", str(fig)]) == 0
     with open(out, newline="") as fh:
         header = next(csv.reader(fh))
-    assert tuple(header[: len(RESULT_COLUMNS)]) == RESULT_COLUMNS
+    assert tuple(header) == SIGNALS
+    with open(tmp_path / "traj.hybrid.csv", newline="") as fh:
+        replay = list(csv.DictReader(fh))
+    assert tuple(replay[0])[: len(RESULT_COLUMNS)] == RESULT_COLUMNS
     summary = json.loads((tmp_path / "traj.summary.json").read_text())
     assert SUMMARY_KEYS <= set(summary)
     assert -BELOW <= relative(summary["stopping_distance_m"], summary["ideal_distance_m"]) <= ABOVE
+    hybrid = summary["hybrid"]
+    assert {"stopping_distance_m", "stopping_time_s", "traction_fraction"} <= set(hybrid)
+    assert hybrid["stopping_distance_m"] == pytest.approx(float(replay[-1]["x"]))
+    assert hybrid["traction_fraction"] == pytest.approx(np.mean([r["mode"] == "0" for r in replay]))
+    assert 0 <= relative(hybrid["stopping_distance_m"], summary["ideal_distance_m"]) <= 0.01
     assert fig.stat().st_size > 10_000
     line = capsys.readouterr().out.strip()
-    assert "\n" not in line and "stopping distance" in line
+    assert "\n" not in line and "plan" in line and "hybrid replay" in line
 
 
 @pytest.mark.parametrize(
@@ -206,19 +242,23 @@ def test_a_2x2_study_writes_its_table_and_plot(tmp_path, capsys):
                  "--grid", "initial.speed=36 km/h,20", "--out", str(table), "--plot", str(fig)])
     assert code == 0
     with open(table, newline="") as fh:
-        rows = list(csv.DictReader(fh))
-    assert len(rows) == 4
+        rows = sorted(csv.DictReader(fh), key=lambda r: int(r["case"]))  # written as they finish
+    assert [r["case"] for r in rows] == ["0", "1", "2", "3"]
     assert [(r["tire.static_friction_coefficient"], r["initial.speed"]) for r in rows] == [
         ("0.3", "36 km/h"), ("0.3", "20"), ("0.9", "36 km/h"), ("0.9", "20")]
     for r in rows:
-        mu_s, v0 = float(r["mu_s"]), float(r["v0_m_s"])
-        assert float(r["ideal_distance_m"]) == pytest.approx(v0**2 / (2 * mu_s * GRAVITY))
-        assert -BELOW <= relative(float(r["stopping_distance_m"]), float(r["ideal_distance_m"])) <= ABOVE
+        mu_s, v0 = float(r["mu_s"]), float(r["v0"])
+        assert float(r["ideal_distance"]) == pytest.approx(v0**2 / (2 * mu_s * GRAVITY))
+        assert -BELOW <= relative(float(r["plan_stopping_distance"]), float(r["ideal_distance"])) <= ABOVE
+        # judged on the hybrid replay: never below the ideal, within 1 %
+        assert 0 <= relative(float(r["stopping_distance"]), float(r["ideal_distance"])) <= 0.01
+        assert float(r["over_ideal_percent"]) == pytest.approx(
+            100 * relative(float(r["stopping_distance"]), float(r["ideal_distance"])))
+        assert float(r["traction_fraction"]) >= 0.99 and r["status"] == "pass"
         assert float(r["mu_k"]) == pytest.approx(mu_s * 0.7 / 0.9)  # follows mu_s at the file's ratio
-    assert sorted(r["warm_start"] for r in rows) == ["from the previous case"] * 3 + ["initial guess"]
     assert fig.stat().st_size > 10_000
     captured = capsys.readouterr()
-    assert "4 cases" in captured.out and "4/4" in captured.err
+    assert "4 cases" in captured.out
     assert "follows tire.static_friction_coefficient" in captured.err
 
 

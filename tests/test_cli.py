@@ -1,6 +1,6 @@
 """End-to-end tests of the ``tiremodel`` command line (scenario-format.md, "Command line").
 
-Most tests call :func:`tiremodel.cli.main` in-process on scenario files written
+Most tests call :func:`scenarios.cli.main` in-process on scenario files written
 to ``tmp_path``; a few run ``python -m tiremodel`` in a subprocess to prove the
 real entry point (exit code, one line on stderr, no traceback unless --debug).
 
@@ -22,7 +22,7 @@ from typing import Any
 import numpy as np
 import pytest
 
-from tiremodel.cli import main
+from scenarios.cli import main
 from tiremodel.plants import GRAVITY
 
 ROOT = Path(__file__).resolve().parents[1]

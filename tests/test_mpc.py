@@ -37,10 +37,10 @@ from mpc import (
 )
 from mpc.closed_loop import simulate_closed_loop, summarize
 from tiremodel import GRAVITY, Tire, TireParameters, VehicleParameters
-from tiremodel.cli import main
+from scenarios.cli import main
 from tiremodel.errors import ParameterError
 from tiremodel.runner import simulate
-from tiremodel.scenario import parse_scenario
+from scenarios.format import parse_scenario
 
 pytestmark = pytest.mark.filterwarnings("ignore:Event support is experimental")
 

@@ -1,4 +1,4 @@
-"""Tests of tiremodel.scenario: scenario data (as read from TOML) to a typed Scenario in SI units.
+"""Tests of scenarios.format: scenario data (as read from TOML) to a typed Scenario in SI units.
 
 The interface is scenario-format.md ("Values and units", "Sections"); the
 parameter rules are tire-model.md, section 1. Every test calls
@@ -24,7 +24,7 @@ from tiremodel.options import (
 )
 from tiremodel.plants import GRAVITY
 from tiremodel.profiles import Basis, ProfileInterpolation
-from tiremodel.scenario import parse_scenario, with_override
+from scenarios.format import parse_scenario, with_override
 
 PSI = 6894.757293168361  # Pa
 FILE = "f.toml"

@@ -105,7 +105,7 @@ class SimulationResult:
         """Write RESULT.csv: a header, one row per output time, SI units."""
         cols = list(self.columns)
         # each column to text at once: integers for the discrete states, the shortest exact repr otherwise
-        text = [list(map(str, np.asarray(self.signals[c]).astype(int).tolist())) if c in ("mode", "brake")
+        text = [list(map(str, np.asarray(self.signals[c]).astype(int).tolist())) if c in ("mode", "brake", "slip_region")
                 else list(map(repr, np.asarray(self.signals[c], dtype=float).tolist())) for c in cols]
         with open(path, "w", newline="") as fh:
             fh.write(",".join(cols) + "\r\n")  # the csv module's (RFC 4180) line ends, as EVENTS.csv

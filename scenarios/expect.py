@@ -9,11 +9,11 @@ from typing import Any
 
 import numpy as np
 
-from .errors import ParameterError, ScenarioError
-from .results import SimulationResult
-from .units import Kind, to_si
+from tiremodel.errors import ParameterError, ScenarioError
+from tiremodel.results import SimulationResult
+from tiremodel.units import Kind, to_si
 
-__all__ = ["Check", "CHECKS", "measure", "check_expectations"]
+__all__ = ["Check", "CHECKS", "FIGURES", "SWEEP_FIGURES", "measure", "check_expectations", "parse_expectations"]
 
 _MODES = {"traction": {0}, "slipping": {1, -1}, "slip": {1, -1}, "slip+": {1}, "slip-": {-1}}
 
@@ -46,6 +46,10 @@ FIGURES: dict[str, Callable[[SimulationResult], float]] = {
     "distance": lambda r: float(r.x[-1] - r.x[0]),
 }
 """Figures measured on every run (SI units), printed by ``tiremodel run``."""
+
+SWEEP_FIGURES = ("stopping_distance", "stopping_time", "mean_acceleration", "max_abs_slip", "traction_fraction",
+                 "final_speed")
+"""The figures of a sweep's RESULTS.csv (scenario-format.md), empty where they do not apply."""
 
 
 @dataclass(frozen=True)
@@ -108,6 +112,12 @@ def parse_expectations(expect: Mapping[str, Any], file: str) -> dict[str, Any]:
             out[key] = to_si(raw, check.kind, name)
         except ParameterError as exc:
             raise ScenarioError(f"{name}: {raw!r} {exc.rule}", file, name) from None
+    for key, check in CHECKS.items():  # a min above its max can never pass: bad input, not a failure
+        if check.symbol == ">=" and key in out:
+            top = next((k for k, c in CHECKS.items() if c.figure == check.figure and c.symbol == "<="), None)
+            if top in out and out[key] > out[top]:
+                raise ScenarioError(f"expect.{key}: {expect[key]!r} is above expect.{top} = {expect[top]!r}; "
+                                    "no run can meet both", file, f"expect.{key}")
     return out
 
 

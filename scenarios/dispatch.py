@@ -1,0 +1,168 @@
+"""The one dispatch of a scenario: open-loop simulation, closed loop, or optimal control played on the truth.
+
+Every command (``simulate``, ``optimize``, ``run``, ``sweep``, ``study``) and
+the pytest plugin run a scenario through :func:`run_scenario`; nothing else
+chooses between the simulator, the controllers and the optimiser.
+
+- ``[optimal_control]`` (unless ``simulate`` asks for the ``[input]`` torque):
+  :class:`mpc.braking.BrakingProblem` solves the plan on the smooth model, and
+  the plan is played open loop on the hybrid IDAS plant
+  (:meth:`~mpc.braking.BrakingProblem.replay`). The outcome's ``result`` is
+  that hybrid replay (``[expect]`` is judged on it), ``plan`` the optimal
+  trajectory, and the summary has the plan's figures and a ``"hybrid"`` block
+  with the replay's.
+- ``[controller] type = "mpc"`` or ``"pi"``: :func:`mpc.closed_loop.simulate_closed_loop`,
+  the sampled controller against the hybrid plant, with its summary.
+- otherwise: :func:`tiremodel.runner.simulate`, open loop.
+
+The layers below are imported when a scenario needs them, so that the command
+line starts fast.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from dataclasses import dataclass
+from enum import Enum
+from typing import Any
+
+from tiremodel.results import SimulationResult
+from tiremodel.scenario import Scenario, read_section
+
+from .expect import measure, parse_expectations
+
+__all__ = ["OPEN_LOOP_KEYS", "RunKind", "Outcome", "controller_keys", "kind_of", "run_scenario", "validate"]
+
+OPEN_LOOP_KEYS: dict[str, type] = {"type": str}
+"""The keys of ``[controller]`` under ``type = "none"`` (the controllers' own: ``mpc.closed_loop.CONTROLLER_KEYS``)."""
+
+
+class RunKind(Enum):
+    """What a scenario runs as."""
+
+    OPEN_LOOP = "open_loop"
+    CLOSED_LOOP = "closed_loop"
+    OPTIMAL_CONTROL = "optimal_control"
+
+
+@dataclass
+class Outcome:
+    """What running a scenario produced.
+
+    Attributes
+    ----------
+    scenario : Scenario
+    kind : RunKind
+    result : SimulationResult
+        The run on the hybrid plant, what ``[expect]`` is judged on (for an
+        optimal-control scenario, the plan's hybrid replay).
+    summary : dict or None
+        The controller summary (closed loop), the optimal-control summary
+        (with its ``"hybrid"`` block), or None (open loop).
+    plan : SimulationResult or None
+        The optimal trajectory on the smooth model (optimal control only).
+    solution : Any
+        The :class:`mpc.braking.BrakingSolution` (optimal control only), to
+        warm-start a neighbouring case.
+    notes : list of str
+        Warnings for the user (ignored parameters, model simplifications).
+    """
+
+    scenario: Scenario
+    kind: RunKind
+    result: SimulationResult
+    summary: dict[str, Any] | None = None
+    plan: SimulationResult | None = None
+    solution: Any = None
+    notes: tuple[str, ...] = ()
+
+
+def kind_of(scn: Scenario, *, optimize: bool = True) -> RunKind:
+    """How :func:`run_scenario` runs ``scn``; ``optimize=False`` plays ``[input]`` even with ``[optimal_control]``."""
+    if optimize and scn.optimal_control:
+        return RunKind.OPTIMAL_CONTROL
+    return RunKind.OPEN_LOOP if scn.controller_type == "none" else RunKind.CLOSED_LOOP
+
+
+def controller_keys(ctype: str) -> Mapping[str, Any]:
+    """The keys ``[controller]`` takes under ``type = ctype``, with the kinds of their values."""
+    if ctype == "none":
+        return OPEN_LOOP_KEYS
+    from mpc.closed_loop import CONTROLLER_KEYS
+
+    return CONTROLLER_KEYS[ctype]
+
+
+def validate(scn: Scenario) -> None:
+    """Check the sections the layers above the simulator read, before any work starts.
+
+    ``[expect]`` (keys, units, bounds that contradict each other), ``[controller]``
+    (every key known for its type, under every type, ``"none"`` included) and
+    ``[optimal_control]`` (its keys and rules), whatever the command will run.
+
+    Raises
+    ------
+    ScenarioError
+        Naming the file and the key.
+    """
+    parse_expectations(scn.expect, scn.file)
+    ctype = scn.controller_type
+    read_section(scn.controller, "controller", controller_keys(ctype), scn.file, f" for type = \"{ctype}\"")
+    if scn.optimal_control:
+        from mpc.braking import BrakingConfig
+
+        BrakingConfig.from_scenario(scn)
+
+
+def hybrid_figures(result: SimulationResult) -> dict[str, float | None]:
+    """The ``"hybrid"`` block of TRAJ.summary.json: the plan's replay on the hybrid plant."""
+    fig = measure(result)
+
+    def finite(v: float) -> float | None:
+        return v if v == v and abs(v) != float("inf") else None
+
+    return {"stopping_distance_m": finite(fig["stopping_distance"]), "stopping_time_s": finite(fig["stopping_time"]),
+            "traction_fraction": fig["traction_fraction"], "distance_m": fig["distance"],
+            "final_speed_m_s": fig["final_speed"]}
+
+
+def run_scenario(scn: Scenario, *, optimize: bool = True, warm_start: Any = None) -> Outcome:
+    """Run a scenario as its sections say (the module's docstring); the one place that chooses how.
+
+    Parameters
+    ----------
+    scn : Scenario
+    optimize : bool
+        Solve ``[optimal_control]`` when there is one (``run``, ``sweep``,
+        ``optimize``); False plays the ``[input]`` torque (``simulate``).
+    warm_start : BrakingSolution, optional
+        For an optimal-control case: a neighbouring case's solution.
+
+    Raises
+    ------
+    ScenarioError
+        A bad ``[expect]``, ``[controller]`` or ``[optimal_control]`` key.
+    SolverError, ExtrapolationError, InconsistentStateError
+        From the solver or the simulator; a simulation's partial result is
+        attached as ``partial_result``.
+    """
+    validate(scn)
+    notes = list(scn.warnings)
+    kind = kind_of(scn, optimize=optimize)
+    if kind is RunKind.OPTIMAL_CONTROL:
+        from mpc.braking import BrakingProblem
+
+        problem = BrakingProblem(scn)
+        notes.extend(problem.notes)
+        solution = problem.solve(warm_start)
+        replay = problem.replay(solution)
+        summary = dict(solution.summary, type="optimal_control", hybrid=hybrid_figures(replay))
+        return Outcome(scn, kind, replay, summary, plan=solution.result(), solution=solution, notes=tuple(notes))
+    if kind is RunKind.CLOSED_LOOP:
+        from mpc.closed_loop import simulate_closed_loop
+
+        result, loop_summary = simulate_closed_loop(scn)
+        return Outcome(scn, kind, result, loop_summary, notes=tuple(notes))
+    from tiremodel.runner import simulate
+
+    return Outcome(scn, kind, simulate(scn), None, notes=tuple(notes))

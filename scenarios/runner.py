@@ -1,0 +1,207 @@
+"""``tiremodel run``: every scenario under the paths, in parallel processes, each judged by its ``[expect]``.
+
+A scenario runs in a worker process through :func:`scenarios.dispatch.run_scenario`
+(an optimal-control scenario is judged on its plan's hybrid replay); a bad file
+or a solver failure is that scenario's error and never stops the others. With
+a report directory each worker also writes its scenario's results and figure
+there, under the scenario's path relative to the paths given (so two
+``a.toml`` in two directories keep two sets of files).
+"""
+
+from __future__ import annotations
+
+import math
+import multiprocessing
+import os
+import sys
+import time
+from collections.abc import Callable, Iterator, Sequence
+from concurrent.futures import Future, ProcessPoolExecutor, as_completed
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from tiremodel.errors import ScenarioError, SolverError, TireModelError
+
+__all__ = ["ScenarioRun", "find_scenarios", "pool_context", "report_stems", "run_file", "run_files"]
+
+EXIT_OK, EXIT_FAILED, EXIT_BAD_INPUT, EXIT_SOLVER = 0, 1, 2, 3
+
+
+@dataclass
+class ScenarioRun:
+    """The outcome of one scenario file in ``tiremodel run``.
+
+    Attributes
+    ----------
+    file : str
+    status : str
+        ``"pass"``, ``"fail"`` or ``"error"``.
+    code : int
+        Its share of the exit code: 0, 1 (an expectation failed), 2 (bad input), 3 (a solver failed).
+    name, description, kind : str
+    checks : list of str
+        ``figure = value op bound`` per ``[expect]`` key (``FAIL`` marked).
+    figures : dict
+        Every figure of :data:`scenarios.expect.FIGURES` (None where it does not apply).
+    summary : dict or None
+        The controller's or the optimal control's summary.
+    message : str
+        The error, for ``"error"``.
+    seconds : float
+        Wall time of the scenario in its worker.
+    outputs : dict of str to str
+        The files written for the report, relative to the report directory (``figure``, ``csv``, ...).
+    """
+
+    file: str
+    status: str
+    code: int
+    name: str = ""
+    description: str = ""
+    kind: str = ""
+    checks: list[str] = field(default_factory=list)
+    figures: dict[str, float | None] = field(default_factory=dict)
+    summary: dict[str, Any] | None = None
+    message: str = ""
+    seconds: float = 0.0
+    outputs: dict[str, str] = field(default_factory=dict)
+    notes: list[str] = field(default_factory=list)
+
+
+def find_scenarios(paths: Sequence[str | Path]) -> list[Path]:
+    """The scenario files under ``paths``: each directory searched for ``*.toml``, sorted; files as given."""
+    files: list[Path] = []
+    for p in paths:
+        path = Path(p)
+        if path.is_dir():
+            files.extend(sorted(path.rglob("*.toml")))
+        else:
+            files.append(path)
+    return files
+
+
+def report_stems(files: Sequence[Path]) -> dict[Path, str]:
+    """A unique stem per file for its report files: its path relative to the files' common directory, sans suffix."""
+    absolute = [f.resolve() for f in files]
+    parents = {a.parent for a in absolute}
+    root = Path(os.path.commonpath([str(p) for p in parents])) if parents else Path()
+    return {f: a.relative_to(root).with_suffix("").as_posix() for f, a in zip(files, absolute)}
+
+
+def _finite(v: Any) -> Any:
+    if isinstance(v, float) and not math.isfinite(v):
+        return None
+    if isinstance(v, dict):
+        return {k: _finite(x) for k, x in v.items()}
+    if isinstance(v, (list, tuple)):
+        return [_finite(x) for x in v]
+    return v
+
+
+def run_file(file: str | Path, report: str | Path | None = None, stem: str = "") -> ScenarioRun:
+    """Run one scenario file and judge it; with ``report``, write its results and figure under ``report/stem``."""
+    import json
+
+    from .dispatch import RunKind, run_scenario
+    from .expect import check_expectations, measure
+    from .format import load_scenario
+
+    start = time.perf_counter()
+    file = str(file)
+    try:
+        scn = load_scenario(file)
+        outcome = run_scenario(scn)
+    except TireModelError as err:
+        msg = str(err) if str(err).startswith(file) else f"{file}: {err}"
+        code = EXIT_SOLVER if isinstance(err, SolverError) else EXIT_BAD_INPUT
+        return ScenarioRun(file, "error", code, message=msg, seconds=time.perf_counter() - start)
+    ok, checks = check_expectations(outcome.result, scn.expect, scn.file)
+    run = ScenarioRun(file, "pass" if ok else "fail", EXIT_OK if ok else EXIT_FAILED, name=scn.name,
+                      description=str(scn.data.get("description", "")).strip(), kind=outcome.kind.value,
+                      checks=checks if scn.expect else ["no [expect]"], figures=_finite(measure(outcome.result)),
+                      summary=_finite(outcome.summary), notes=list(outcome.notes))
+    if report is not None:
+        from .figures import plot_plan, plot_result
+
+        base = Path(report) / stem
+        base.parent.mkdir(parents=True, exist_ok=True)
+        rel = Path(stem)
+        outcome.result.write_csv(base.with_suffix(".csv"))
+        outcome.result.write_events_csv(Path(f"{base}.events.csv"))
+        run.outputs = {"csv": f"{rel}.csv", "events": f"{rel}.events.csv", "figure": f"{rel}.png"}
+        slip = scn.tire.slip_friction_parameterization.value.lower()
+        if outcome.kind is RunKind.OPTIMAL_CONTROL and outcome.plan is not None:
+            outcome.plan.write_csv(Path(f"{base}.plan.csv"))
+            run.outputs["plan"] = f"{rel}.plan.csv"
+            plot_plan(outcome.plan, outcome.result, Path(f"{base}.png"), title=scn.name,
+                      ideal_distance=(outcome.summary or {}).get("ideal_distance_m"), slip=slip)
+        else:
+            demand = scn.inputs["T"].value(outcome.result.t) if "T" in scn.inputs else None
+            plot_result(outcome.result, Path(f"{base}.png"), title=scn.name, tire_radius=scn.tire.tire_radius,
+                        demand=demand, slip=slip)
+        if run.summary is not None:
+            Path(f"{base}.summary.json").write_text(json.dumps(run.summary, indent=2, default=str) + "\n")
+            run.outputs["summary"] = f"{rel}.summary.json"
+    run.seconds = time.perf_counter() - start
+    return run
+
+
+def pool_context() -> Any:
+    """The start method of the worker processes: fork where there is one (no re-import per worker), else spawn."""
+    methods = multiprocessing.get_all_start_methods()
+    return multiprocessing.get_context("fork" if "fork" in methods else "spawn")
+
+
+def _in_order(files: Sequence[Path], report: Path | None, stems: dict[Path, str],
+              workers: int) -> Iterator[ScenarioRun]:
+    if workers <= 1 or len(files) <= 1:
+        for f in files:
+            yield run_file(f, report, stems[f])
+        return
+    with ProcessPoolExecutor(max_workers=min(workers, len(files)), mp_context=pool_context()) as pool:
+        futures: dict[Future[ScenarioRun], Path] = {pool.submit(run_file, f, report, stems[f]): f for f in files}
+        for fut in as_completed(futures):
+            try:
+                yield fut.result()
+            except Exception as exc:  # a worker died (out of memory, a crash in C): that scenario's error
+                f = futures[fut]
+                yield ScenarioRun(str(f), "error", EXIT_SOLVER, message=f"{f}: the worker process failed: "
+                                                                        f"{type(exc).__name__}: {exc}")
+
+
+def run_files(files: Sequence[Path], *, workers: int | None = None, report: Path | None = None,
+              on_result: Callable[[ScenarioRun, int, int], None] | None = None) -> list[ScenarioRun]:
+    """Run every file (``workers`` processes, default every core); return the runs in the files' order.
+
+    ``on_result(run, done, total)`` is called as each scenario finishes.
+    """
+    if not files:
+        raise ScenarioError("no scenario files (*.toml) found")
+    stems = report_stems(files)
+    by_file: dict[str, ScenarioRun] = {}
+    for n, run in enumerate(_in_order(files, report, stems, workers or os.cpu_count() or 1), 1):
+        by_file[run.file] = run
+        if on_result:
+            on_result(run, n, len(files))
+    return [by_file[str(f)] for f in files]
+
+
+def exit_code(runs: Sequence[ScenarioRun]) -> int:
+    """2 if any file is bad, else 3 if a solver failed, else 1 if an expectation failed, else 0."""
+    codes = {r.code for r in runs}
+    for code in (EXIT_BAD_INPUT, EXIT_SOLVER, EXIT_FAILED):
+        if code in codes:
+            return code
+    return EXIT_OK
+
+
+def progress_line(done: int, total: int, text: str) -> None:
+    """Redraw one progress line on stderr when it is a terminal."""
+    if sys.stderr.isatty():
+        width = 24
+        filled = round(width * done / total)
+        print(f"\r[{'#' * filled}{'-' * (width - filled)}] {done}/{total} {text}\033[K", end="", file=sys.stderr,
+              flush=True)
+        if done == total:
+            print(file=sys.stderr)

@@ -1,0 +1,327 @@
+"""Sweeps: a scenario over the Cartesian product of grids, on a process pool or a Dask cluster, resumable.
+
+``tiremodel sweep FILE --grid KEY=VALUES [--grid ...] --out RESULTS.csv
+[--workers N | --dask ADDRESS] [--resume]`` (scenario-format.md). Any kind of
+scenario sweeps (open loop, closed loop, optimal control; :mod:`scenarios.dispatch`
+runs each case); ``tiremodel study`` is the same engine on an optimal-control
+scenario, with the study figure.
+
+Every case is built and checked (its scenario parsed, its ``[expect]``,
+``[controller]`` and ``[optimal_control]`` read) before the first runs, so a bad
+key or value is a one-line error naming the case. The cases run in chunks of
+neighbours along a serpentine path through the grid, each chunk in one worker
+process, an optimal-control case warm-started from the one before it in its
+chunk (they differ in one value). One process, the caller's, writes
+RESULTS.csv: a row per case, appended and flushed as its chunk finishes; with
+``--resume`` the cases already in the file are skipped (a torn last line, from a
+kill in mid-write, is cut off first), so a killed sweep loses at most the
+chunks in flight and never writes a case twice.
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+import itertools
+import math
+import os
+import sys
+import time
+from collections.abc import Callable, Iterable, Iterator, Mapping, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from tiremodel.errors import ParameterError, ScenarioError, TireModelError
+from tiremodel.scenario import Scenario
+from tiremodel.units import Kind, to_si
+
+from .dispatch import RunKind, kind_of, run_scenario, validate
+from .expect import SWEEP_FIGURES, check_expectations, measure
+from .format import parse_scenario, with_override
+from .grid import KINETIC, STATIC, Axis, case_name, follows_static, serpentine, settings
+
+__all__ = ["CASE_COLUMNS", "Case", "SweepPlan", "plan_sweep", "run_sweep", "read_done"]
+
+CASE_COLUMNS = ("status", *SWEEP_FIGURES, "v0", "mu_s", "mu_k", "plan_stopping_distance", "plan_stopping_time",
+                "ideal_distance", "locked_wheel_distance", "over_ideal_percent", "iterations", "solve_time",
+                "wall_time", "message")
+"""The columns of RESULTS.csv after ``case`` and one column per grid key (units in :mod:`scenarios.columns`)."""
+
+MAX_CHUNK = 4
+"""Cases per task at most: neighbours warm-start each other within a task; a kill loses the tasks in flight."""
+
+
+@dataclass(frozen=True)
+class Case:
+    """One case of a sweep: its index in the product (first key slowest), its settings and its scenario data."""
+
+    index: int
+    settings: tuple[tuple[str, Any], ...]
+    data: dict[str, Any]
+
+
+@dataclass(frozen=True)
+class SweepPlan:
+    """The checked cases of a sweep and the header of RESULTS.csv."""
+
+    file: str
+    keys: tuple[str, ...]
+    cases: tuple[Case, ...]
+    chunks: tuple[tuple[int, ...], ...]
+    kind: RunKind
+    ratio: float | None
+
+    @property
+    def columns(self) -> tuple[str, ...]:
+        return ("case", *self.keys, *CASE_COLUMNS)
+
+
+def _case_scenario(scn: Scenario, grid: list[Axis], idx: tuple[int, ...], ratio: float | None
+                   ) -> tuple[tuple[tuple[str, Any], ...], dict[str, Any]]:
+    pairs = settings(grid, idx)
+    data: dict[str, Any] = scn.data
+    extra = []
+    if ratio is not None:
+        static = dict(pairs)[STATIC]
+        try:
+            extra.append((KINETIC, ratio * to_si(static, Kind.DIMENSIONLESS, STATIC)))
+        except ParameterError as exc:
+            raise ScenarioError(f"--grid {STATIC}: {static!r} {exc.rule}", scn.file, STATIC) from None
+    for key, value in [*pairs, *extra]:
+        data = with_override(data, key, value, scn.file)
+    return tuple(pairs), data
+
+
+def plan_sweep(scn: Scenario, grid: list[Axis]) -> SweepPlan:
+    """Build and check every case of the grid.
+
+    Raises
+    ------
+    ScenarioError
+        A grid key or value is bad, or a case breaks a rule (the message names the case and the key).
+    """
+    sizes = [len(steps) for _, steps in grid]
+    ratio = follows_static(scn, grid)
+    product = list(itertools.product(*(range(n) for n in sizes)))
+    number = {idx: i for i, idx in enumerate(product)}
+    cases: dict[tuple[int, ...], Case] = {}
+    kinds = set()
+    for idx in product:
+        pairs, data = _case_scenario(scn, grid, idx, ratio)
+        try:
+            case_scn = parse_scenario(data, scn.file)
+            validate(case_scn)
+        except ScenarioError as err:
+            hint = ""
+            if err.key in (STATIC, KINETIC) and "kinetic" in str(err):
+                hint = ("; step both on one axis with mu_k < mu_s in every step, "
+                        f"--grid {STATIC}:{KINETIC}=0.3:0.2,0.9:0.7")
+            raise ScenarioError(f"grid case {case_name(grid, idx)}: {err.reason}{hint}", scn.file, err.key) from None
+        kinds.add(kind_of(case_scn))
+        cases[idx] = Case(number[idx], pairs, data)
+    order = [number[idx] for idx in serpentine(sizes)]
+    chunk = max(1, min(MAX_CHUNK, math.ceil(len(order) / (4 * (os.cpu_count() or 1)))))
+    chunks = tuple(tuple(order[i:i + chunk]) for i in range(0, len(order), chunk))
+    keys = tuple(k for keys, _ in grid for k in keys)
+    kind = kinds.pop() if len(kinds) == 1 else kind_of(scn)
+    return SweepPlan(scn.file, keys, tuple(cases[idx] for idx in product), chunks, kind, ratio)
+
+
+# -- one case, in a worker --------------------------------------------------------------------
+def _text(value: Any) -> str:
+    """A cell of RESULTS.csv: empty for a figure that does not apply (None, NaN, infinite)."""
+    if value is None:
+        return ""
+    if isinstance(value, float):
+        return repr(value) if math.isfinite(value) else ""
+    return str(value)
+
+
+def case_row(case: Case, file: str, warm: Any = None) -> tuple[dict[str, Any], Any]:
+    """Run one case; return its row of RESULTS.csv (cells as text) and its solution (a warm start, or None)."""
+    row: dict[str, Any] = {"case": case.index, **{k: v for k, v in case.settings}}
+    start = time.perf_counter()
+    solution = None
+    try:
+        scn = parse_scenario(case.data, file)
+        outcome = run_scenario(scn, warm_start=warm)
+    except TireModelError as err:
+        row.update(status="error", message=str(err).replace("\n", " "))
+    else:
+        ok, lines = check_expectations(outcome.result, scn.expect, scn.file)
+        fig = measure(outcome.result)
+        row.update({name: fig[name] for name in SWEEP_FIGURES})
+        row.update(status="pass" if ok else "fail", message="; ".join(line for line in lines if "FAIL" in line))
+        s = outcome.summary
+        if outcome.kind is RunKind.OPTIMAL_CONTROL and s is not None:
+            solution = outcome.solution
+            ideal = s["ideal_distance_m"]
+            row.update(v0=scn.initial.speed, mu_s=s["mu_s"], mu_k=s["mu_k"],
+                       plan_stopping_distance=s["stopping_distance_m"], plan_stopping_time=s["stopping_time_s"],
+                       ideal_distance=ideal, locked_wheel_distance=s["locked_wheel_distance_m"],
+                       over_ideal_percent=100 * (fig["stopping_distance"] / ideal - 1) if ideal > 0 else None,
+                       iterations=s["iterations"], solve_time=s["solve_time_s"])
+    row["wall_time"] = time.perf_counter() - start
+    return {k: _text(v) for k, v in row.items()}, solution
+
+
+def run_chunk(cases: Sequence[Case], file: str) -> list[dict[str, Any]]:
+    """Run neighbouring cases in order, each optimal-control case warm-started from the one before."""
+    rows, warm = [], None
+    for case in cases:
+        row, solution = case_row(case, file, warm)
+        warm = solution if solution is not None else warm
+        rows.append(row)
+    return rows
+
+
+# -- RESULTS.csv ----------------------------------------------------------------------------
+def read_done(path: Path, plan: SweepPlan) -> set[int]:
+    """The cases already in RESULTS.csv (``--resume``), after cutting off a torn last line.
+
+    Raises
+    ------
+    ScenarioError
+        The file's header is not this sweep's, or a row's grid values are not
+        its case's (it was written by another sweep).
+    """
+    raw = path.read_bytes()
+    if raw and not raw.endswith(b"\n"):
+        cut = raw.rfind(b"\n") + 1
+        with open(path, "r+b") as fh:
+            fh.truncate(cut)
+        raw = raw[:cut]
+    if not raw:
+        return set()
+    reader = csv.DictReader(io.StringIO(raw.decode()))
+    if tuple(reader.fieldnames or ()) != plan.columns:
+        raise ScenarioError(f"--resume: {path} has the columns {','.join(reader.fieldnames or ())}, not this "
+                            f"sweep's {','.join(plan.columns)}", str(path))
+    done: set[int] = set()
+    for line, row in enumerate(reader, 2):
+        try:
+            index = int(row["case"])
+            case = plan.cases[index]
+        except (ValueError, IndexError):
+            raise ScenarioError(f"--resume: {path} line {line}: case {row['case']!r} is not a case of this sweep",
+                                str(path)) from None
+        if any(row[k] != _text(v) for k, v in case.settings):
+            raise ScenarioError(f"--resume: {path} line {line}: case {index} has other grid values than this "
+                                "sweep's (another sweep wrote the file)", str(path))
+        if index in done:
+            raise ScenarioError(f"--resume: {path} line {line}: case {index} is in the file twice", str(path))
+        done.add(index)
+    return done
+
+
+class _Writer:
+    """Appends rows to RESULTS.csv, one flushed write per row (a kill leaves whole rows, at most one torn)."""
+
+    def __init__(self, path: Path, columns: Sequence[str], append: bool) -> None:
+        new = not (append and path.exists() and path.stat().st_size > 0)
+        self.fh = open(path, "a" if not new else "w", newline="")
+        self.columns = list(columns)
+        if new:
+            self._write(self.columns)
+
+    def _write(self, cells: Sequence[str]) -> None:
+        buf = io.StringIO()
+        csv.writer(buf, lineterminator="\n").writerow(cells)
+        self.fh.write(buf.getvalue())
+        self.fh.flush()
+
+    def row(self, row: Mapping[str, str]) -> None:
+        self._write([row.get(c, "") for c in self.columns])
+
+    def close(self) -> None:
+        self.fh.close()
+
+
+# -- executors ------------------------------------------------------------------------------
+def _local(chunks: list[list[Case]], file: str, workers: int) -> Iterator[list[dict[str, Any]]]:
+    if workers == 1:
+        for chunk in chunks:
+            yield run_chunk(chunk, file)
+        return
+    from concurrent.futures import ProcessPoolExecutor, as_completed
+
+    from .runner import pool_context
+
+    with ProcessPoolExecutor(max_workers=workers, mp_context=pool_context()) as pool:
+        futures = [pool.submit(run_chunk, chunk, file) for chunk in chunks]
+        try:
+            for fut in as_completed(futures):
+                yield fut.result()
+        except BaseException:
+            for fut in futures:
+                fut.cancel()
+            raise
+
+
+def _dask(chunks: list[list[Case]], file: str, address: str) -> Iterator[list[dict[str, Any]]]:
+    try:
+        from distributed import Client, as_completed
+    except ImportError:
+        raise ScenarioError("--dask needs dask.distributed: pip install \"tiremodel[dask]\"") from None
+    try:
+        client = Client(address, timeout=10)
+    except (OSError, TimeoutError, ValueError) as exc:
+        raise ScenarioError(f"--dask {address}: cannot reach the scheduler ({type(exc).__name__}: {exc})") from None
+    try:
+        futures = [client.submit(run_chunk, chunk, file, pure=False) for chunk in chunks]
+        for fut in as_completed(futures):
+            yield fut.result()
+    finally:
+        client.close()
+
+
+def run_sweep(plan: SweepPlan, out: Path, *, workers: int | None = None, dask: str | None = None,
+              resume: bool = False, progress: Callable[[int, int, dict[str, Any]], None] | None = None
+              ) -> tuple[list[dict[str, Any]], int]:
+    """Run the plan's cases not yet in ``out``; append their rows; return all rows of the file and the number run.
+
+    Parameters
+    ----------
+    plan : SweepPlan
+    out : Path
+        RESULTS.csv.
+    workers : int, optional
+        Local worker processes (default: every core); 1 runs in this process.
+    dask : str, optional
+        The address of a Dask distributed scheduler (``tcp://HOST:PORT``), instead of local processes.
+    resume : bool
+        Skip the cases already in ``out`` (else ``out`` is written anew).
+    progress : callable, optional
+        Called with (done, total, row) as each case's row is written.
+    """
+    done = read_done(out, plan) if resume and out.exists() else set()
+    todo = [[plan.cases[i] for i in chunk if i not in done] for chunk in plan.chunks]
+    todo = [chunk for chunk in todo if chunk]
+    total = sum(len(c) for c in todo)
+    writer = _Writer(out, plan.columns, append=resume)
+    ran = 0
+    try:
+        source: Iterable[list[dict[str, Any]]]
+        if dask:
+            source = _dask(todo, plan.file, dask)
+        else:
+            source = _local(todo, plan.file, workers or os.cpu_count() or 1)
+        for rows in source:
+            for row in rows:
+                writer.row(row)
+                ran += 1
+                if progress:
+                    progress(ran, total, row)
+    finally:
+        writer.close()
+    with open(out, newline="") as fh:
+        rows_all = list(csv.DictReader(fh))
+    return rows_all, ran
+
+
+def note_ratio(plan: SweepPlan) -> None:
+    """Say on stderr that the kinetic coefficient follows the static one (see :mod:`scenarios.grid`)."""
+    if plan.ratio is not None:
+        print(f"note: {KINETIC} follows {STATIC} at the scenario's ratio mu_k/mu_s = {plan.ratio:.4g} "
+              f"(put {KINETIC} on the grid to sweep it yourself)", file=sys.stderr)
