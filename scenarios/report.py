@@ -116,6 +116,16 @@ pre { white-space: pre-wrap; }
 """
 
 
+_IMAGE_CHECK = """<script>
+window.addEventListener("load", function () {
+  var images = document.images, loaded = 0;
+  for (var i = 0; i < images.length; i++) { if (images[i].complete && images[i].naturalWidth > 0) loaded++; }
+  document.body.setAttribute("data-images", loaded + " of " + images.length + " loaded");
+});
+</script>"""
+"""Marks the page once loaded with how many of its figures loaded (``<body data-images="24 of 24 loaded">``)."""
+
+
 def write_html(runs: Sequence[ScenarioRun], directory: Path) -> Path:
     """``DIR/index.html``: the table of results, failures first, then each scenario with its figure inline.
 
@@ -158,6 +168,7 @@ def write_html(runs: Sequence[ScenarioRun], directory: Path) -> Path:
         out.append("</section>")
     out.append("<h2>Machine</h2><table class='summary'>" + "".join(
         f"<tr><th>{html.escape(k)}</th><td>{html.escape(v)}</td></tr>" for k, v in info.items()) + "</table>")
+    out.append(_IMAGE_CHECK)
     out.append("</body></html>")
     path = directory / "index.html"
     path.write_text("\n".join(out) + "\n", encoding="utf-8")

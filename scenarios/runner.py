@@ -70,15 +70,21 @@ class ScenarioRun:
 
 
 def find_scenarios(paths: Sequence[str | Path]) -> list[Path]:
-    """The scenario files under ``paths``: each directory searched for ``*.toml``, sorted; files as given."""
+    """The scenario files under ``paths``: each directory searched for ``*.toml``, sorted; files as given.
+
+    A file reached twice (given, and under a directory given) is run once.
+    """
     files: list[Path] = []
     for p in paths:
         path = Path(p)
-        if path.is_dir():
-            files.extend(sorted(path.rglob("*.toml")))
-        else:
-            files.append(path)
-    return files
+        files.extend(sorted(path.rglob("*.toml")) if path.is_dir() else [path])
+    seen: set[Path] = set()
+    unique = []
+    for f in files:
+        if f.resolve() not in seen:
+            seen.add(f.resolve())
+            unique.append(f)
+    return unique
 
 
 def report_stems(files: Sequence[Path]) -> dict[Path, str]:

@@ -1,0 +1,166 @@
+"""``tiremodel run`` as a CI job: parallel workers, -k, JUnit XML, the HTML report (opened in headless Chromium),
+exit codes with failures and bad files mixed in, and pytest collecting scenario files through the plugin."""
+
+from __future__ import annotations
+
+import json
+import os
+import re
+import shutil
+import subprocess
+import sys
+import xml.etree.ElementTree as ET
+from pathlib import Path
+from typing import Any
+
+import pytest
+
+from scenarios.cli import main
+from scenarios.library import library_path, shipped_scenarios
+from scenarios.runner import report_stems
+from test_cli import scenario, write
+
+ROOT = Path(__file__).resolve().parents[1]
+A = 200.0 / (0.3 * 400.0 + 1.2 / 0.3)  # the base scenario's acceleration in traction, 1.6129 m/s^2
+
+
+def _passing(name: str = "passes") -> dict[str, Any]:
+    return dict(scenario(name=name), expect={"min_mean_acceleration": f"{A - 0.01} m/s^2", "final_mode": "traction"})
+
+
+def _impossible() -> dict[str, Any]:
+    return dict(scenario(name="impossible"), expect={"min_mean_acceleration": "30 m/s^2"})
+
+
+@pytest.fixture
+def mixed(tmp_path):
+    """Two good scenarios, one with an impossible expectation, one broken file (a TOML syntax error)."""
+    d = tmp_path / "scn"
+    d.mkdir()
+    write(d, "good.toml", _passing())
+    write(d, "also_good.toml", _passing("passes too"))
+    write(d, "impossible.toml", _impossible())
+    write(d, "broken.toml", "name = 'broken'\n[tire\n[expect]\nmax_abs_slip = 1\n")
+    return d
+
+
+def _lines(out: str, kind: str) -> list[str]:
+    return [line for line in out.splitlines() if line.startswith(kind)]
+
+
+def test_failures_and_bad_files_are_reported_the_others_run_and_the_exit_code_is_2(mixed, tmp_path, capsys):
+    junit, report = tmp_path / "out" / "junit.xml", tmp_path / "out"
+    code = main(["run", str(mixed), "--workers", "2", "--junit", str(junit), "--report", str(report)])
+    out = capsys.readouterr().out
+    assert code == 2
+    assert len(_lines(out, "PASS")) == 2
+    (fail,) = _lines(out, "FAIL")
+    assert "impossible.toml" in fail and re.search(r"mean_acceleration = 1\.61\d* >= 30 FAIL", fail), fail
+    (error,) = _lines(out, "ERROR")
+    assert "broken.toml" in error and "TOML syntax error" in error
+    # JUnit: one testcase per scenario, a failure for the broken bound, an error for the bad file
+    suite = ET.parse(junit).getroot().find("testsuite")
+    assert suite is not None and suite.get("tests") == "4"
+    cases = {c.get("name"): c for c in suite.iter("testcase")}
+    assert set(cases) == {"good.toml", "also_good.toml", "impossible.toml", "broken.toml"}
+    failure = cases["impossible.toml"].find("failure")
+    assert failure is not None and ">= 30 FAIL" in (failure.get("message") or "")
+    assert cases["broken.toml"].find("error") is not None and cases["good.toml"].find("failure") is None
+    # report.json is strict JSON (no Infinity: the stopping distance of a run that did not stop is null)
+    rows = json.loads((report / "report.json").read_text(), parse_constant=lambda c: pytest.fail(c))
+    assert {r["status"] for r in rows} == {"pass", "fail", "error"}
+    assert all(r["figures"].get("stopping_distance") is None for r in rows if r["status"] != "error")
+    # the page lists failures first
+    page = (report / "index.html").read_text()
+    order = [page.index(f"{s.upper()}</td>") for s in ("error", "fail", "pass")]
+    assert order == sorted(order)
+
+
+def test_an_impossible_expectation_alone_exits_1(tmp_path, capsys):
+    write(tmp_path, "good.toml", _passing())
+    write(tmp_path, "impossible.toml", _impossible())
+    assert main(["run", str(tmp_path), "--workers", "2"]) == 1
+    assert main(["run", str(tmp_path / "good.toml")]) == 0
+
+
+def test_k_selects_scenarios_by_path(mixed, capsys):
+    assert main(["run", str(mixed), "-k", "good", "--workers", "1"]) == 0
+    out = capsys.readouterr().out
+    assert len(_lines(out, "PASS")) == 2 and not _lines(out, "FAIL") and not _lines(out, "ERROR")
+    assert main(["run", str(mixed), "-k", "nothing-matches"]) == 2
+
+
+def test_two_scenarios_of_the_same_name_keep_their_own_report_files(tmp_path, capsys):
+    for d in ("d1", "d2"):
+        (tmp_path / d).mkdir()
+        write(tmp_path / d, "a.toml", _passing(f"from {d}"))
+    report = tmp_path / "rep"
+    assert main(["run", str(tmp_path / "d1"), str(tmp_path / "d2"), "--report", str(report)]) == 0
+    assert (report / "d1" / "a.csv").is_file() and (report / "d2" / "a.csv").is_file()
+    assert (report / "d1" / "a.png").is_file() and (report / "d2" / "a.png").is_file()
+
+
+def test_report_stems_are_unique_relative_paths(tmp_path):
+    files = [tmp_path / "x" / "a.toml", tmp_path / "y" / "z" / "a.toml", tmp_path / "x" / "b.toml"]
+    assert report_stems(files) == {files[0]: "x/a", files[1]: "y/z/a", files[2]: "x/b"}
+
+
+def test_a_scenario_given_twice_is_run_once(tmp_path, capsys):
+    path = write(tmp_path, "good.toml", _passing())
+    assert main(["run", str(path), str(tmp_path)]) == 0
+    assert len(_lines(capsys.readouterr().out, "PASS")) == 1
+
+
+# -- the report in a real browser -----------------------------------------------------------
+CHROMIUM = shutil.which("chromium") or shutil.which("chromium-browser")
+
+
+@pytest.mark.skipif(CHROMIUM is None and not os.environ.get("TIREMODEL_REQUIRE_BROWSER"),
+                    reason="headless Chromium is not installed (.ci/run installs Debian's chromium)")
+def test_the_report_loads_in_headless_chromium_with_every_figure(mixed, tmp_path, capsys):
+    report = tmp_path / "report"
+    assert main(["run", str(mixed), "--report", str(report)]) == 2
+    page = report / "index.html"
+    n_img = page.read_text().count("<img ")
+    assert n_img == 3  # one figure per scenario that ran (the broken file has none)
+    home = tmp_path / "home"
+    home.mkdir()
+    proc = subprocess.run(
+        [str(CHROMIUM), "--headless", "--no-sandbox", "--disable-gpu", "--no-first-run", "--disable-extensions",
+         f"--user-data-dir={home / 'profile'}", "--enable-logging=stderr", "--v=0",
+         "--virtual-time-budget=10000", "--dump-dom", page.as_uri()],
+        capture_output=True, text=True, timeout=120, env={**os.environ, "HOME": str(home)})
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    # the page's own check, run on load: every image complete with a size
+    found = re.search(r'data-images="(\d+) of (\d+) loaded"', proc.stdout)
+    assert found, proc.stdout[:500]
+    assert found.group(1) == found.group(2) == str(n_img)
+    console = [line for line in proc.stderr.splitlines() if "CONSOLE" in line or "Failed to load" in line
+               or "Uncaught" in line]
+    assert not console, console
+
+
+# -- pytest collects scenario files ---------------------------------------------------------
+def test_pytest_collects_scenarios_with_expect_ids_are_file_names(mixed, tmp_path):
+    write(mixed, "no_expect.toml", scenario())
+    proc = subprocess.run([sys.executable, "-m", "pytest", "-q", "-p", "no:cacheprovider", "-rA", str(mixed)],
+                          capture_output=True, text=True, cwd=tmp_path, timeout=300)
+    out = proc.stdout
+    assert proc.returncode == 1, out
+    assert re.search(r"PASSED .*good\.toml::good\.toml", out) and re.search(r"PASSED .*also_good\.toml", out)
+    assert re.search(r"FAILED .*impossible\.toml::impossible\.toml", out)
+    assert re.search(r"mean_acceleration = 1\.61\d* >= 30 FAIL", out)  # the measured figure and its bound
+    assert re.search(r"FAILED .*broken\.toml::broken\.toml", out) and "TOML syntax error" in out
+    assert "no_expect.toml" not in out
+    assert "2 failed, 2 passed" in out
+
+
+def test_the_library_is_installed_with_the_package_and_found_from_anywhere(tmp_path, capsys):
+    files = shipped_scenarios()
+    assert {p.parent.name for p in files} == {"traction", "braking", "characterisation"} and len(files) >= 24
+    assert library_path("braking/optimal_dry.toml") == ROOT / "scenarios" / "braking" / "optimal_dry.toml"
+    proc = subprocess.run([sys.executable, "-m", "scenarios", "library", "braking/optimal_dry.toml"],
+                          capture_output=True, text=True, cwd=tmp_path)
+    assert proc.returncode == 0 and Path(proc.stdout.strip()).is_file()
+    assert main(["library", "--list"]) == 0
+    assert "braking/optimal_dry.toml" in capsys.readouterr().out.splitlines()

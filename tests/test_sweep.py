@@ -1,0 +1,137 @@
+"""``tiremodel sweep``: the Cartesian product on a process pool and on Dask, rows as cases finish, --resume after
+kill -9 with every case exactly once, and RESULTS.csv's columns (scenario-format.md)."""
+
+from __future__ import annotations
+
+import csv
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+import pytest
+
+from scenarios.cli import main
+from scenarios.expect import SWEEP_FIGURES
+from test_cli import scenario, write
+
+TORQUES = [f"{t} N*m" for t in range(20, 320, 20)]  # 15 values
+SPEEDS = ["5 m/s", "10 m/s", "15 m/s", "20 m/s"]  # 4 values: 60 cases
+
+
+def _rows(path: Path) -> list[dict[str, str]]:
+    with open(path, newline="") as fh:
+        return list(csv.DictReader(fh))
+
+
+def _grid(torques=TORQUES, speeds=SPEEDS) -> list[str]:
+    return ["--grid", "input.torque=" + ",".join(torques), "--grid", "initial.speed=" + ",".join(speeds)]
+
+
+@pytest.fixture
+def case_file(tmp_path):
+    return write(tmp_path, "drive.toml", dict(scenario(name="drive"), expect={"min_mean_acceleration": "1 m/s^2"}))
+
+
+def _accel(torque: float) -> float:
+    return torque / (0.3 * 400.0 + 1.2 / 0.3)  # in traction: T / (r m + J / r)
+
+
+def test_a_60_case_sweep_on_two_workers_writes_every_case_once(case_file, tmp_path, capsys):
+    out = tmp_path / "results.csv"
+    assert main(["sweep", str(case_file), *_grid(), "--out", str(out), "--workers", "2"]) == 1  # some fail
+    rows = _rows(out)
+    header = list(rows[0])
+    assert header[:3] == ["case", "input.torque", "initial.speed"] and header[3] == "status"
+    assert set(SWEEP_FIGURES) <= set(header)
+    assert sorted(int(r["case"]) for r in rows) == list(range(60))
+    for r in rows:
+        i = int(r["case"])
+        assert r["input.torque"] == TORQUES[i // 4] and r["initial.speed"] == SPEEDS[i % 4]  # first key slowest
+        torque = float(r["input.torque"].split()[0])
+        assert float(r["mean_acceleration"]) == pytest.approx(_accel(torque), rel=1e-4)
+        assert r["status"] == ("pass" if _accel(torque) >= 1 else "fail")
+        assert r["stopping_distance"] == "" and r["stopping_time"] == ""  # it does not apply: never stopped
+        assert float(r["traction_fraction"]) == 1.0
+    assert "60 cases run" in capsys.readouterr().out
+
+
+def test_the_same_sweep_on_dask_gives_the_same_figures(case_file, tmp_path, capsys):
+    distributed = pytest.importorskip("distributed")
+    local, remote = tmp_path / "local.csv", tmp_path / "dask.csv"
+    grid = _grid(TORQUES[:6], SPEEDS[:2])
+    assert main(["sweep", str(case_file), *grid, "--out", str(local), "--workers", "1"]) == 1
+    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None) as cl:
+        assert main(["sweep", str(case_file), *grid, "--out", str(remote), "--dask", cl.scheduler_address]) == 1
+    figures = ("case", "status", *SWEEP_FIGURES)
+
+    def by_case(path: Path) -> dict[str, tuple[str, ...]]:
+        return {r["case"]: tuple(r[k] for k in figures) for r in _rows(path)}
+
+    assert by_case(remote) == by_case(local) and len(by_case(local)) == 12
+
+
+def test_an_unreachable_dask_scheduler_is_one_line_exit_2(case_file, tmp_path, capsys):
+    pytest.importorskip("distributed")
+    out = tmp_path / "r.csv"
+    assert main(["sweep", str(case_file), *_grid(TORQUES[:1], SPEEDS[:1]), "--out", str(out),
+                 "--dask", "tcp://127.0.0.1:9"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "--dask tcp://127.0.0.1:9" in err[0]
+
+
+def _slow_case(tmp_path: Path) -> Path:
+    data: dict[str, Any] = scenario(name="slow", simulation={"stop_time": "2 s", "output_step": "1 ms"})
+    return write(tmp_path, "slow.toml", data)
+
+
+def test_kill_9_mid_sweep_then_resume_completes_it_with_every_case_exactly_once(tmp_path):
+    path, out = _slow_case(tmp_path), tmp_path / "results.csv"
+    cmd = [sys.executable, "-m", "scenarios", "sweep", str(path), *_grid(), "--out", str(out), "--workers", "2"]
+    proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True)
+    try:
+        for _ in range(1200):  # until about a sixth of the cases are written, at most 2 minutes
+            if out.exists() and out.read_text().count("\n") > 10:
+                break
+            time.sleep(0.1)
+    finally:
+        os.killpg(proc.pid, signal.SIGKILL)  # the sweep and its workers, mid-way
+        proc.wait()
+    before = _rows(out)
+    assert 10 <= len(before) < 60, "the sweep was not killed mid-way"
+    assert main(["sweep", str(path), *_grid(), "--out", str(out), "--workers", "2", "--resume"]) == 0
+    after = _rows(out)
+    assert sorted(int(r["case"]) for r in after) == list(range(60))  # none lost, none twice
+    assert after[: len(before)] == before  # the rows written before the kill are kept as they were
+
+
+def test_resume_cuts_a_torn_last_line_and_reruns_that_case(case_file, tmp_path, capsys):
+    out = tmp_path / "r.csv"
+    grid = _grid(TORQUES[:3], SPEEDS[:1])
+    assert main(["sweep", str(case_file), *grid, "--out", str(out), "--workers", "1"]) == 1
+    lines = out.read_text().splitlines(keepends=True)
+    out.write_text("".join(lines[:-1]) + lines[-1][:7])  # killed while writing the last row
+    assert main(["sweep", str(case_file), *grid, "--out", str(out), "--workers", "1", "--resume"]) == 1
+    assert sorted(int(r["case"]) for r in _rows(out)) == [0, 1, 2]
+    assert "1 cases run" in capsys.readouterr().out
+
+
+def test_resume_refuses_a_file_of_another_sweep(case_file, tmp_path, capsys):
+    out = tmp_path / "r.csv"
+    assert main(["sweep", str(case_file), *_grid(TORQUES[:2], SPEEDS[:1]), "--out", str(out), "--workers", "1"]) == 1
+    capsys.readouterr()
+    code = main(["sweep", str(case_file), *_grid(TORQUES[2:4], SPEEDS[:1]), "--out", str(out), "--workers", "1",
+                 "--resume"])
+    err = capsys.readouterr().err.strip().splitlines()
+    assert code == 2 and len(err) == 1 and "other grid values" in err[0]
+
+
+def test_a_bad_case_is_rejected_before_any_runs(case_file, tmp_path, capsys):
+    out = tmp_path / "r.csv"
+    assert main(["sweep", str(case_file), "--grid", "initial.speed=10 m/s,fast", "--out", str(out)]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "initial.speed" in err[0] and "fast" in err[0]
+    assert not out.exists()
