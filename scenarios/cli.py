@@ -121,10 +121,15 @@ def add_debug_flag(parser: argparse.ArgumentParser) -> None:
 
 
 def _load(file: str) -> Scenario:
-    from .dispatch import validate
-    from .format import load_scenario
+    """Read and check a scenario: the file and its sections first (fast), then the model's rules."""
+    from .reading import check_sections, read_toml
 
-    scn = load_scenario(file)
+    data = read_toml(file)
+    check_sections(data, file)
+    from .dispatch import validate
+    from .format import parse_scenario
+
+    scn = parse_scenario(data, file)
     validate(scn)
     return scn
 
@@ -173,7 +178,7 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
 
     try:
         outcome = run_scenario(scn, optimize=False)
-    except TireModelError as err:  # keep what was computed: the rows, the events, the controller's summary
+    except TireModelError as err:  # keep what was computed (a failure, Ctrl-C): rows, events, controller summary
         in_file(err, scn.file)
         partial = getattr(err, "partial_result", None)
         if partial is not None and len(partial):
@@ -428,10 +433,13 @@ def main(argv: Sequence[str] | None = None) -> int:
         print("error: interrupted", file=sys.stderr)
         return EXIT_INTERRUPTED
     except Exception as err:
-        from tiremodel.errors import SolverError, TireModelError
+        from tiremodel.errors import RunInterrupted, SolverError, TireModelError
 
         if debug:
             traceback.print_exc()
+        if isinstance(err, RunInterrupted):  # Ctrl-C inside a run: the rows so far are written (see simulate)
+            print(f"error: {err}", file=sys.stderr)
+            return EXIT_INTERRUPTED
         if isinstance(err, TireModelError):
             print(f"error: {err}", file=sys.stderr)
             return EXIT_SOLVER if isinstance(err, SolverError) else EXIT_BAD_INPUT

@@ -93,7 +93,7 @@ _SWEEP = (
     Column("locked_wheel_distance", "m", "v0^2/(2*mu_k*g)", "mpc.braking.BrakingProblem"),
     Column("over_ideal_percent", "%", "the hybrid replay's stopping distance over the ideal",
            "scenarios.sweep.case_row"),
-    Column("iterations", "1", "IPOPT iterations over every grid of the optimal control problem",
+    Column("ipopt_iterations", "1", "IPOPT iterations over every grid of the optimal control problem",
            "mpc.braking.BrakingProblem.solve"),
     Column("solve_time", "s", "IPOPT's time over every grid", "mpc.braking.BrakingProblem.solve"),
     Column("wall_time", "s", "the case's wall time in its worker", "scenarios.sweep.case_row"),

@@ -26,12 +26,17 @@ from dataclasses import dataclass
 from enum import Enum
 from typing import Any
 
+from tiremodel.errors import ScenarioError
 from tiremodel.results import SimulationResult
 from tiremodel.scenario import Scenario, read_section
 
 from .expect import measure, parse_expectations
 
 __all__ = ["OPEN_LOOP_KEYS", "RunKind", "Outcome", "controller_keys", "kind_of", "run_scenario", "validate"]
+
+QP_SOLVERS = ("qrqp", "osqp", "qpoases", "highs", "proxqp", "daqp", "clarabel", "hpipm", "superscs")
+"""CasADi's freely available QP plugins: those of them this CasADi has are offered when ``qp_solver`` names an
+unknown one (asking for the commercial ones makes CasADi print its loader's complaints)."""
 
 OPEN_LOOP_KEYS: dict[str, type] = {"type": str}
 """The keys of ``[controller]`` under ``type = "none"`` (the controllers' own: ``mpc.closed_loop.CONTROLLER_KEYS``)."""
@@ -107,7 +112,17 @@ def validate(scn: Scenario) -> None:
     """
     parse_expectations(scn.expect, scn.file)
     ctype = scn.controller_type
-    read_section(scn.controller, "controller", controller_keys(ctype), scn.file, f" for type = \"{ctype}\"")
+    cfg = read_section(scn.controller, "controller", controller_keys(ctype), scn.file, f" for type = \"{ctype}\"")
+    if "sample_time" in cfg and not cfg["sample_time"] > 0:
+        raise ScenarioError(f"controller.sample_time: {scn.controller['sample_time']!r} must be > 0", scn.file,
+                            "controller.sample_time")
+    if "qp_solver" in cfg:
+        import casadi
+
+        if not casadi.has_conic(cfg["qp_solver"]):
+            known = [name for name in QP_SOLVERS if casadi.has_conic(name)]
+            raise ScenarioError(f"controller.qp_solver: {cfg['qp_solver']!r} is not a QP solver of this CasADi; "
+                                f"use one of {', '.join(known)}", scn.file, "controller.qp_solver")
     if scn.optimal_control:
         from mpc.braking import BrakingConfig
 
@@ -162,6 +177,9 @@ def run_scenario(scn: Scenario, *, optimize: bool = True, warm_start: Any = None
         from mpc.closed_loop import simulate_closed_loop
 
         result, loop_summary = simulate_closed_loop(scn)
+        if loop_summary is not None and "iterations" in loop_summary:
+            # the solver's QP iterations per step, named apart from [controller] iterations (real-time iterations)
+            loop_summary["qp_iterations"] = loop_summary.pop("iterations")
         return Outcome(scn, kind, result, loop_summary, notes=tuple(notes))
     from tiremodel.runner import simulate
 

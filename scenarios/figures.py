@@ -15,7 +15,7 @@ import numpy as np
 
 from tiremodel.results import SimulationResult
 
-__all__ = ["plot_result", "plot_plan", "plot_study"]
+__all__ = ["plan_figure", "plot_plan", "plot_result", "plot_study", "result_figure", "save", "study_figure"]
 
 MIN_SLIP_SPAN = {"relative": 0.02, "absolute": 0.02}
 """Smallest span of the slip axis (relative: 2 %; absolute: 0.02 m/s), so numerical noise is not magnified."""
@@ -43,13 +43,20 @@ def _slip_axis(ax: Any, S: np.ndarray, slip: str) -> None:
         ax.set_ylim(mid - span / 2, mid + span / 2)
 
 
-def _finish(plt: Any, fig: Any, axes: Any, path: str | Path, title: str) -> None:
-    """Grid every panel, title the figure, save it and free it."""
+def _finish(fig: Any, axes: Any, title: str) -> Any:
+    """Grid every panel and title the figure."""
     for a in axes:
         a.grid(alpha=0.3)
     if title:
         fig.suptitle(title)
     fig.tight_layout()
+    return fig
+
+
+def save(fig: Any, path: str | Path) -> None:
+    """Write a figure to ``path`` (its suffix gives the format) and free it."""
+    import matplotlib.pyplot as plt
+
     fig.savefig(path, dpi=100)
     plt.close(fig)
 
@@ -60,9 +67,19 @@ def _mode_panel(ax: Any, t: np.ndarray, mode: np.ndarray, label: str) -> None:
     ax.set_ylim(-1.5, 1.5)
 
 
-def plot_result(result: SimulationResult, path: str | Path, *, title: str = "", tire_radius: float = 1.0,
-                demand: np.ndarray | None = None, slip: str = "relative") -> None:
-    """Draw the figure an engineer looks at first and save it to ``path`` (PNG, PDF, SVG...).
+def plot_result(result: SimulationResult, path: str | Path, **options: Any) -> None:
+    """:func:`result_figure` saved to ``path`` (PNG, PDF, SVG...)."""
+    save(result_figure(result, **options), path)
+
+
+def plot_plan(plan: SimulationResult, replay: SimulationResult, path: str | Path, **options: Any) -> None:
+    """:func:`plan_figure` saved to ``path``."""
+    save(plan_figure(plan, replay, **options), path)
+
+
+def result_figure(result: SimulationResult, *, title: str = "", tire_radius: float = 1.0,
+                  demand: np.ndarray | None = None, slip: str = "relative") -> Any:
+    """The figure an engineer looks at first (a matplotlib Figure).
 
     Five panels over time: the vehicle and wheel surface speeds; the slip S
     (labelled relative or absolute, its axis at least :data:`MIN_SLIP_SPAN`
@@ -74,7 +91,6 @@ def plot_result(result: SimulationResult, path: str | Path, *, title: str = "", 
     Parameters
     ----------
     result : SimulationResult
-    path : str or Path
     title : str, optional
     tire_radius : float
         r [m], to draw the wheel's surface speed r*Omega beside V_x.
@@ -119,11 +135,11 @@ def plot_result(result: SimulationResult, path: str | Path, *, title: str = "", 
     for a in axes if len(changes) <= MAX_EVENT_LINES else axes[-1:]:
         for e in changes:
             a.axvline(e.t, color="0.6", lw=0.5)
-    _finish(plt, fig, axes, path, title)
+    return _finish(fig, axes, title)
 
 
-def plot_plan(plan: SimulationResult, replay: SimulationResult, path: str | Path, *, title: str = "",
-              ideal_distance: float | None = None, slip: str = "relative") -> None:
+def plan_figure(plan: SimulationResult, replay: SimulationResult, *, title: str = "",
+                ideal_distance: float | None = None, slip: str = "relative") -> Any:
     """The optimal plan (smooth model) beside its replay on the hybrid plant.
 
     Four panels over time: V_x of both; the optimal brake torque, planned and
@@ -153,7 +169,7 @@ def plot_plan(plan: SimulationResult, replay: SimulationResult, path: str | Path
     ax.legend(loc="best", fontsize=8)
     _mode_panel(axes[3], replay.t, replay.mode, "hybrid mode")
     axes[3].set_xlabel("time [s]")
-    _finish(plt, fig, axes, path, title)
+    return _finish(fig, axes, title)
 
 
 def _number(v: Any) -> float:
@@ -170,6 +186,11 @@ def _label(key: str, value: Any) -> str:
 
 
 def plot_study(rows: Sequence[dict[str, Any]], keys: list[str], path: str | Path, title: str = "") -> None:
+    """:func:`study_figure` saved to ``path``."""
+    save(study_figure(rows, keys, title), path)
+
+
+def study_figure(rows: Sequence[dict[str, Any]], keys: list[str], title: str = "") -> Any:
     """Stopping distance against friction, one colour per speed (or other grid value), beside the references.
 
     The abscissa is the road's static coefficient when the grid changes it
@@ -228,5 +249,4 @@ def plot_study(rows: Sequence[dict[str, Any]], keys: list[str], path: str | Path
     ax2.grid(alpha=0.3)
     ax.set_title(title)
     fig.tight_layout()
-    fig.savefig(path, dpi=100)
-    plt.close(fig)
+    return fig

@@ -7,41 +7,60 @@ is wrong, as one line; it is a :class:`~tiremodel.errors.ScenarioError`.
 from __future__ import annotations
 
 import copy
-import sys
 import warnings
 from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
-if sys.version_info >= (3, 11):
-    import tomllib
-else:  # pragma: no cover
-    import tomli as tomllib
-
-from tiremodel.errors import ParameterError, ScenarioError, spell
+from tiremodel.errors import ParameterError, ScenarioError, spell, suggest
 from tiremodel.hybrid import InitialState
 from tiremodel.options import FrictionModel
 from tiremodel.parameters import IgnoredParameterWarning, TireParameters
 from tiremodel.plants import VehicleParameters
 from tiremodel.profiles import Basis, Profile, ProfileInterpolation
-from tiremodel.scenario import Scenario, read_section, suggest
+from tiremodel.scenario import Scenario, read_section
 from tiremodel.units import Kind, to_si, vector_to_si
 
-__all__ = ["SECTIONS", "Scenario", "load_scenario", "parse_scenario", "read_section", "with_override"]
+from .reading import SECTIONS, check_sections, read_toml
 
-SECTIONS: dict[str, tuple[str, ...] | None] = {
-    "name": None,
-    "description": None,
-    "tire": None,  # checked by TireParameters.from_mapping
-    "vehicle": ("mass", "wheel_inertia", "normal_force", "drag_area", "air_density", "grade"),
-    "rig": ("speed", "wheel_speed", "normal_force"),
-    "initial": ("speed", "wheel_speed"),
-    "input": ("torque", "mu_static", "mu_kinetic"),
-    "simulation": ("stop_time", "output_step", "stop_when", "reltol"),
-    "controller": None,  # checked by the controller that reads it
-    "optimal_control": None,  # checked by the optimal control problem that reads it
-    "expect": None,  # checked by tiremodel.expect
+__all__ = ["SECTIONS", "Scenario", "load_scenario", "parse_scenario", "read_section", "read_toml", "with_override"]
+
+PLAUSIBLE: dict[str, tuple[float, float, str]] = {
+    "tire.tire_radius": (1e-3, 10.0, "m"),
+    "vehicle.mass": (1e-3, 1e6, "kg"),
+    "vehicle.wheel_inertia": (1e-6, 1e5, "kg*m^2"),
+    "vehicle.drag_area": (0.0, 1e3, "m^2"),
+    "vehicle.air_density": (1e-3, 1e2, "kg/m^3"),
+    "vehicle.grade": (-10.0, 10.0, "(rise over run)"),
+    "initial.speed": (-1e3, 1e3, "m/s"),
+    "initial.wheel_speed": (-1e5, 1e5, "rad/s"),
+    "simulation.stop_time": (0.0, 1e7, "s"),
 }
+"""Plausibility bounds [SI] of physical quantities: a value outside (a unit slip, 1e300) is bad input naming
+its key, before it overflows the model's arithmetic."""
+
+
+def _plausible(scn: Scenario, data: Mapping[str, Any]) -> None:
+    vehicle = scn.vehicle
+    values = {
+        "tire.tire_radius": scn.tire.tire_radius,
+        "vehicle.mass": vehicle.mass if vehicle else None,
+        "vehicle.wheel_inertia": vehicle.wheel_inertia if vehicle else None,
+        "vehicle.drag_area": vehicle.drag_area if vehicle else None,
+        "vehicle.air_density": vehicle.air_density if vehicle else None,
+        "vehicle.grade": vehicle.grade if vehicle else None,
+        "initial.speed": scn.initial.speed,
+        "initial.wheel_speed": scn.initial.wheel_speed,
+        "simulation.stop_time": scn.stop_time,
+    }
+    for key, value in values.items():
+        lo, hi, unit = PLAUSIBLE[key]
+        if value is not None and not lo <= value <= hi:
+            section, name = key.split(".")
+            raw = data.get(section, {}).get(name, value)
+            given = f"{value:.6g} {unit}" if isinstance(raw, (int, float)) else f"{spell(raw)} = {value:.6g} {unit}"
+            raise ScenarioError(f"{key}: {given} is outside the plausible range [{lo:g}, {hi:g}] {unit}; check its "
+                                "value and unit", scn.file, key)
 
 
 def load_scenario(path: str | Path) -> Scenario:
@@ -53,17 +72,7 @@ def load_scenario(path: str | Path) -> Scenario:
         Missing file, TOML syntax error, unknown key, wrong unit, broken rule.
     """
     file = str(path)
-    try:
-        with open(path, "rb") as fh:
-            data = tomllib.load(fh)
-    except FileNotFoundError:
-        raise ScenarioError("no such file", file) from None
-    except IsADirectoryError:
-        raise ScenarioError("is a directory, not a scenario file", file) from None
-    except tomllib.TOMLDecodeError as exc:
-        raise ScenarioError(f"TOML syntax error: {exc}", file) from None
-    except OSError as exc:
-        raise ScenarioError(f"cannot be read: {exc.strerror}", file) from None
+    data = read_toml(path)
     return parse_scenario(data, file)
 
 
@@ -188,9 +197,7 @@ def parse_scenario(data: Mapping[str, Any], file: str = "<scenario>") -> Scenari
         For any bad input, naming the file and the key.
     """
     rd = _Reader(data, file)
-    for key in data:
-        if key not in SECTIONS:
-            raise rd.fail(key, "unknown section or key" + suggest(key, SECTIONS))
+    check_sections(data, file)
     name = data.get("name", Path(file).stem)
     if not isinstance(name, str):
         raise rd.fail("name", f"{name!r} must be a string")
@@ -297,9 +304,11 @@ def parse_scenario(data: Mapping[str, Any], file: str = "<scenario>") -> Scenari
     expect = rd.section("expect")
     optimal_control = rd.section("optimal_control")
 
-    return Scenario(
+    scn = Scenario(
         file=file, name=name, tire=tire, vehicle=vehicle, initial=initial, inputs=inputs,
         stop_time=stop_time, output_step=output_step, stop_when_stopped=stop_when == "stopped", reltol=reltol,
         controller=dict(controller), optimal_control=dict(optimal_control), expect=dict(expect),
         data=copy.deepcopy(dict(data)), warnings=tuple(notes),
     )
+    _plausible(scn, data)
+    return scn

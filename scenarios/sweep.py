@@ -44,7 +44,7 @@ from .grid import KINETIC, STATIC, Axis, case_name, follows_static, serpentine, 
 __all__ = ["CASE_COLUMNS", "Case", "SweepPlan", "plan_sweep", "run_sweep", "read_done"]
 
 CASE_COLUMNS = ("status", *SWEEP_FIGURES, "v0", "mu_s", "mu_k", "plan_stopping_distance", "plan_stopping_time",
-                "ideal_distance", "locked_wheel_distance", "over_ideal_percent", "iterations", "solve_time",
+                "ideal_distance", "locked_wheel_distance", "over_ideal_percent", "ipopt_iterations", "solve_time",
                 "wall_time", "message")
 """The columns of RESULTS.csv after ``case`` and one column per grid key (units in :mod:`scenarios.columns`)."""
 
@@ -161,7 +161,7 @@ def case_row(case: Case, file: str, warm: Any = None) -> tuple[dict[str, Any], A
                        plan_stopping_distance=s["stopping_distance_m"], plan_stopping_time=s["stopping_time_s"],
                        ideal_distance=ideal, locked_wheel_distance=s["locked_wheel_distance_m"],
                        over_ideal_percent=100 * (fig["stopping_distance"] / ideal - 1) if ideal > 0 else None,
-                       iterations=s["iterations"], solve_time=s["solve_time_s"])
+                       ipopt_iterations=s["iterations"], solve_time=s["solve_time_s"])
     row["wall_time"] = time.perf_counter() - start
     return {k: _text(v) for k, v in row.items()}, solution
 

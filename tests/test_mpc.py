@@ -792,8 +792,9 @@ def test_cli_writes_controller_json_beside_the_csv(tmp_path, capsys, variant):
     summary_file = tmp_path / "out" / "run.v2.controller.json"
     assert out.exists() and summary_file.exists()
     s = json.loads(summary_file.read_text())
-    assert SUMMARY_KEYS <= set(s) and s["type"] == variant and s["steps"] == 30
-    assert {"median", "p99", "max"} <= set(s["solve_time_ms"]) and {"median", "max"} <= set(s["iterations"])
+    # the file names the QP iterations apart from [controller] iterations (real-time iterations per sample)
+    assert SUMMARY_KEYS - {"iterations"} | {"qp_iterations"} <= set(s) and s["type"] == variant and s["steps"] == 30
+    assert {"median", "p99", "max"} <= set(s["solve_time_ms"]) and {"median", "max"} <= set(s["qp_iterations"])
     printed = capsys.readouterr().out
     assert f"controller {variant}: 30 steps" in printed
 

@@ -4,31 +4,87 @@ The public API, in the order the data flows: parameters (:class:`TireParameters`
 the tire's symbolic functions (:class:`Tire`), a plant (:class:`QuarterCar`,
 :class:`TestRig`), the hybrid simulator (:class:`HybridSimulator`) and its
 :class:`SimulationResult`.
+
+Importing the package is cheap: each name is imported from its module on
+first use (PEP 562), so that ``tiremodel.errors`` loads without CasADi and
+pint, and a command line that only reports bad input answers at once.
 """
 
-from .errors import (
-    ExtrapolationError,
-    InconsistentStateError,
-    ParameterError,
-    ScenarioError,
-    SolverError,
-    TireModelError,
-)
-from .hybrid import HybridSimulator, InitialState, SolverOptions
-from .options import (
-    Extrapolation,
-    FrictionModel,
-    InitialTractionState,
-    Interpolation,
-    Mode,
-    RollingResistanceModel,
-    SlipParameterization,
-)
-from .parameters import IgnoredParameterWarning, TireParameters
-from .plants import GRAVITY, QuarterCar, TestRig, VehicleParameters
-from .profiles import Basis, Profile, ProfileInterpolation
-from .results import Event, SimulationResult
-from .tire import Tire
+from __future__ import annotations
+
+import importlib
+from typing import TYPE_CHECKING, Any
+
+if TYPE_CHECKING:
+    from .errors import (
+        ExtrapolationError,
+        InconsistentStateError,
+        ParameterError,
+        ScenarioError,
+        SolverError,
+        TireModelError,
+    )
+    from .hybrid import HybridSimulator, InitialState, SolverOptions
+    from .options import (
+        Extrapolation,
+        FrictionModel,
+        InitialTractionState,
+        Interpolation,
+        Mode,
+        RollingResistanceModel,
+        SlipParameterization,
+    )
+    from .parameters import IgnoredParameterWarning, TireParameters
+    from .plants import GRAVITY, QuarterCar, TestRig, VehicleParameters
+    from .profiles import Basis, Profile, ProfileInterpolation
+    from .results import Event, SimulationResult
+    from .tire import Tire
+
+_EXPORTS: dict[str, str] = {
+    "ExtrapolationError": "errors",
+    "InconsistentStateError": "errors",
+    "ParameterError": "errors",
+    "ScenarioError": "errors",
+    "SolverError": "errors",
+    "TireModelError": "errors",
+    "HybridSimulator": "hybrid",
+    "InitialState": "hybrid",
+    "SolverOptions": "hybrid",
+    "Extrapolation": "options",
+    "FrictionModel": "options",
+    "InitialTractionState": "options",
+    "Interpolation": "options",
+    "Mode": "options",
+    "RollingResistanceModel": "options",
+    "SlipParameterization": "options",
+    "IgnoredParameterWarning": "parameters",
+    "TireParameters": "parameters",
+    "GRAVITY": "plants",
+    "QuarterCar": "plants",
+    "TestRig": "plants",
+    "VehicleParameters": "plants",
+    "Basis": "profiles",
+    "Profile": "profiles",
+    "ProfileInterpolation": "profiles",
+    "Event": "results",
+    "SimulationResult": "results",
+    "Tire": "tire",
+}
+"""Each public name and the module it lives in."""
+
+
+def __getattr__(name: str) -> Any:
+    module = _EXPORTS.get(name)
+    if module is None:
+        raise AttributeError(f"module 'tiremodel' has no attribute {name!r}")
+    value = getattr(importlib.import_module(f".{module}", __name__), name)
+    globals()[name] = value
+    return value
+
+
+def __dir__() -> list[str]:
+    return sorted([*globals(), *_EXPORTS])
+
 
 __version__ = "0.1.0"
 

@@ -9,6 +9,7 @@ carries the offending values as fields and renders as one line.
 
 from __future__ import annotations
 
+import difflib
 from typing import Any
 
 __all__ = [
@@ -137,6 +138,12 @@ class SolverError(TireModelError, RuntimeError):
 
     def __reduce__(self) -> tuple[Any, ...]:
         return (type(self), (str(self), self.time, self.status))
+
+
+def suggest(key: str, allowed: Any) -> str:
+    """The tail of an unknown-key message: `` (did you mean 'x'?)`` for a near miss, else the allowed keys."""
+    close = difflib.get_close_matches(key, list(allowed), n=1)
+    return f" (did you mean {close[0]!r}?)" if close else f"; allowed: {', '.join(allowed)}"
 
 
 def spell(value: Any) -> str:

@@ -12,7 +12,7 @@ from __future__ import annotations
 import dataclasses
 import difflib
 import warnings
-from collections.abc import Iterable, Mapping
+from collections.abc import Callable, Iterable, Mapping
 from dataclasses import dataclass, field, fields
 from typing import Any, NoReturn
 
@@ -282,6 +282,24 @@ class TireParameters:
                 if not element > 0:
                     fail(f.name, f"every element must be > 0 (element {index} is {element:g})")
 
+        if self.uses_table:
+            self._check_table(fail)
+        # The static limit must exceed the kinetic coefficient the model uses;
+        # with the physical-signal model both come from port M.
+        if self.friction_model is FrictionModel.FIXED and not (
+                self.static_friction_coefficient > self.kinetic_friction_coefficient):
+            fail("static_friction_coefficient", f"must be > kinetic_friction_coefficient "
+                                                f"({self.kinetic_friction_coefficient:g})")
+
+        if self.enable_inertia and not self.enable_compliance:
+            fail(
+                "enable_inertia",
+                "requires enable_compliance = true (the tread ring sits behind the carcass spring)",
+            )
+
+    def _check_table(self, fail: Callable[[str, str], NoReturn]) -> None:
+        """The table's rules, checked only when the table is used: a table beside another friction model is
+        reported as ignored, and its vectors are not held against each other."""
         slips, coefficients = self.slip_vector, self.kinetic_friction_coefficient_vector
         if len(slips) < 2:
             fail("slip_vector", f"must have at least 2 points, has {len(slips)}")
@@ -298,25 +316,9 @@ class TireParameters:
                 f"must have as many elements as slip_vector ({len(slips)}), has {len(coefficients)}",
             )
 
-        # The static limit must exceed the kinetic coefficient the model uses;
-        # with the physical-signal model both come from port M.
-        limits = {
-            FrictionModel.FIXED: (self.kinetic_friction_coefficient, "kinetic_friction_coefficient"),
-            FrictionModel.TABLE: (
-                max(coefficients),
-                "the largest element of kinetic_friction_coefficient_vector",
-            ),
-        }
-        if self.friction_model in limits:
-            bound, what = limits[self.friction_model]
-            if not self.static_friction_coefficient > bound:
-                fail("static_friction_coefficient", f"must be > {what} ({bound:g})")
-
-        if self.enable_inertia and not self.enable_compliance:
-            fail(
-                "enable_inertia",
-                "requires enable_compliance = true (the tread ring sits behind the carcass spring)",
-            )
+        if not self.static_friction_coefficient > max(coefficients):
+            fail("static_friction_coefficient", f"must be > the largest element of "
+                                                f"kinetic_friction_coefficient_vector ({max(coefficients):g})")
 
     @classmethod
     def from_mapping(cls, mapping: Mapping[str, Any], *, warn: bool = True) -> TireParameters:

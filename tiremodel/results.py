@@ -109,13 +109,13 @@ class SimulationResult:
         text = [list(map(str, np.asarray(self.signals[c]).astype(int).tolist())) if c in ("mode", "brake", "slip_region")
                 else list(map(repr, np.asarray(self.signals[c], dtype=float).tolist())) for c in cols]
         with open(path, "w", newline="") as fh:
-            fh.write(",".join(cols) + "\r\n")  # the csv module's (RFC 4180) line ends, as EVENTS.csv
-            fh.writelines(",".join(row) + "\r\n" for row in zip(*text))
+            fh.write(",".join(cols) + "\n")  # Unix line ends, which awk and cut read as they are
+            fh.writelines(",".join(row) + "\n" for row in zip(*text))
 
     def write_events_csv(self, path: str | Path) -> None:
         """Write EVENTS.csv: ``t, from_mode, to_mode, reason``, one row per mode change."""
         with open(path, "w", newline="") as fh:
-            w = csv.writer(fh)
+            w = csv.writer(fh, lineterminator="\n")
             w.writerow(["t", "from_mode", "to_mode", "reason"])
             for e in self.mode_changes:
                 w.writerow([repr(float(e.t)), e.from_mode, e.to_mode, e.reason])

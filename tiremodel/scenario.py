@@ -11,12 +11,11 @@ scenario-format.md) is the application layer's job: :mod:`scenarios.format`.
 
 from __future__ import annotations
 
-import difflib
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from typing import Any
 
-from .errors import ParameterError, ScenarioError
+from .errors import ParameterError, ScenarioError, suggest
 from .hybrid import InitialState
 from .parameters import TireParameters
 from .plants import VehicleParameters
@@ -120,9 +119,3 @@ def read_section(section: Mapping[str, Any], name: str, kinds: Mapping[str, Kind
             except ParameterError as exc:
                 raise ScenarioError(f"{dotted}: {raw!r} {exc.rule}", file, dotted) from None
     return out
-
-
-def suggest(key: str, allowed: Any) -> str:
-    """The tail of an unknown-key message: `` (did you mean 'x'?)`` for a near miss, else the allowed keys."""
-    close = difflib.get_close_matches(key, list(allowed), n=1)
-    return f" (did you mean {close[0]!r}?)" if close else f"; allowed: {', '.join(allowed)}"

@@ -1,0 +1,172 @@
+"""Inputs and outputs a user can trust (issue 10): outputs checked before any work, no silent misreading of
+[controller], [optimal_control] or [expect], one clear line per bad input, files with Unix line ends."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from scenarios.cli import main
+from test_cli import scenario, stderr_lines, write
+
+ROOT = Path(__file__).resolve().parents[1]
+DRY = ROOT / "scenarios" / "braking" / "optimal_dry.toml"
+LAUNCH_PI = ROOT / "scenarios" / "traction" / "launch_snow_pi.toml"
+
+
+def _one_error(capsys, *needles: str) -> str:
+    lines = stderr_lines(capsys.readouterr())
+    assert len(lines) == 1 and lines[0].startswith("error: "), lines
+    for needle in needles:
+        assert needle in lines[0], (needle, lines[0])
+    return lines[0]
+
+
+# -- outputs: never over an input or another output, checked before any work --------------------
+@pytest.mark.parametrize("command", ["simulate", "optimize"])
+def test_an_output_equal_to_the_input_is_refused_and_the_scenario_kept(tmp_path, capsys, command):
+    path = tmp_path / "case.toml"
+    path.write_text(DRY.read_text())
+    before = path.read_bytes()
+    assert main([command, str(path), "--out", str(path)]) == 2
+    _one_error(capsys, "--out", "is the input")
+    assert path.read_bytes() == before
+
+
+def test_out_equal_to_events_is_refused(tmp_path, capsys):
+    path = write(tmp_path, "s.toml", scenario())
+    out = tmp_path / "r.csv"
+    assert main(["simulate", str(path), "--out", str(out), "--events", str(out)]) == 2
+    _one_error(capsys, "--events", "--out")
+    assert not out.exists()
+
+
+@pytest.mark.parametrize(
+    ("extra", "needles"),
+    [(["--events", "nodir/e.csv"], ["--events", "does not exist"]),
+     (["--plot", "fig.xyz"], ["--plot", "unknown figure format", ".xyz"]),
+     (["--plot", "nodir/fig.png"], ["--plot", "does not exist"])],
+    ids=["events-dir", "plot-format", "plot-dir"],
+)
+def test_bad_output_options_fail_before_results_are_written(tmp_path, capsys, monkeypatch, extra, needles):
+    monkeypatch.chdir(tmp_path)
+    path = write(tmp_path, "s.toml", scenario())
+    out = tmp_path / "r.csv"
+    assert main(["simulate", str(path), "--out", str(out), *extra]) == 2
+    _one_error(capsys, *needles)
+    assert not out.exists()
+
+
+@pytest.mark.parametrize("command", ["study", "sweep"])
+def test_a_sweep_into_a_missing_directory_fails_before_any_solve(tmp_path, capsys, monkeypatch, command):
+    import scenarios.sweep as sweep
+
+    monkeypatch.setattr(sweep, "run_sweep", lambda *a, **k: pytest.fail("a case ran"))
+    code = main([command, str(DRY), "--grid", "initial.speed=20,25", "--out", str(tmp_path / "nodir" / "t.csv")])
+    assert code == 2
+    _one_error(capsys, "--out", "does not exist")
+
+
+# -- [controller], [optimal_control], [expect] read strictly -----------------------------------
+BAD = [
+    ({"controller": {"typ": "mpc"}}, ["controller.typ", "did you mean 'type'"]),
+    ({"controller": {"type": "none", "horizon": 10}}, ["controller.horizon", 'type = "none"']),
+    ({"controller": {"type": "mpc", "horizn": 10}}, ["controller.horizn", "did you mean 'horizon'"]),
+    ({"controller": {"type": "pi", "sample_time": "-10 ms"}}, ["controller.sample_time", "must be > 0"]),
+    ({"controller": {"type": "mpc", "qp_solver": "nosuchsolver"}}, ["controller.qp_solver", "qrqp"]),
+    ({"optimal_control": {"max_brake_torqe": 1}}, ["optimal_control.max_brake_torqe"]),
+    ({"expect": {"min_stopping_distance": "50 m", "max_stopping_distance": "40 m"}},
+     ["expect.min_stopping_distance", "expect.max_stopping_distance", "no run can meet both"]),
+    ({"vehicle": {"mass": 1e300}}, ["vehicle.mass", "plausible"]),
+    ({"tire": {"tire_radius": 1e300}}, ["tire.tire_radius", "plausible"]),
+    ({"tire": {"tire_radius": "3 km"}}, ["tire.tire_radius", "3 km", "plausible"]),
+    ({"initial": {"speed": 1e300}}, ["initial.speed", "plausible"]),
+    ({"vehicle": {"wheel_inertia": 1e-300}}, ["vehicle.wheel_inertia", "plausible"]),
+]
+
+
+@pytest.mark.parametrize(("sections", "needles"), BAD, ids=[n[0] for _, n in BAD])
+def test_bad_input_is_one_line_naming_the_key_and_nothing_is_written(tmp_path, capsys, sections, needles):
+    path = write(tmp_path, "bad.toml", scenario(**sections))
+    out = tmp_path / "r.csv"
+    assert main(["simulate", str(path), "--out", str(out)]) == 2
+    _one_error(capsys, str(path), *needles)
+    assert not out.exists()
+
+
+def test_an_ignored_table_is_not_checked_against_the_slip_vector(tmp_path, capsys):
+    path = write(tmp_path, "s.toml", scenario(tire={"kinetic_friction_coefficient_vector": [0.5, 0.4]}))
+    assert main(["simulate", str(path), "--out", str(tmp_path / "r.csv")]) == 0
+    err = capsys.readouterr().err
+    assert "tire.kinetic_friction_coefficient_vector is ignored" in err
+
+
+def test_a_file_that_is_not_utf8_is_named(tmp_path, capsys):
+    path = tmp_path / "latin1.toml"
+    path.write_bytes('name = "caf\xe9"\n'.encode("latin-1"))
+    assert main(["simulate", str(path), "--out", str(tmp_path / "r.csv")]) == 2
+    _one_error(capsys, str(path), "not UTF-8")
+
+
+def test_version():
+    proc = subprocess.run([sys.executable, "-m", "scenarios", "--version"], capture_output=True, text=True)
+    assert proc.returncode == 0 and proc.stdout.strip() == "tiremodel 0.1.0"
+
+
+# -- files --------------------------------------------------------------------------------------
+def test_csv_files_have_unix_line_ends(tmp_path):
+    path = write(tmp_path, "s.toml", scenario(input={"torque": "2000 N*m"}))
+    out, events = tmp_path / "r.csv", tmp_path / "e.csv"
+    assert main(["simulate", str(path), "--out", str(out), "--events", str(events)]) == 0
+    for f in (out, events):
+        data = f.read_bytes()
+        assert b"\r" not in data and data.endswith(b"\n") and data.count(b"\n") >= 2
+
+
+def test_the_controller_summary_names_qp_iterations_apart_from_real_time_iterations(tmp_path):
+    text = LAUNCH_PI.read_text().replace('stop_time = "3 s"', 'stop_time = "0.2 s"')
+    path = tmp_path / "pi.toml"
+    path.write_text(text)
+    out = tmp_path / "r.csv"
+    assert main(["simulate", str(path), "--out", str(out)]) == 0
+    summary = json.loads((tmp_path / "r.controller.json").read_text())
+    assert "qp_iterations" in summary and "iterations" not in summary
+
+
+@pytest.mark.parametrize("path", sorted((ROOT / "scenarios").glob("*/*_[mp][pi]*.toml")), ids=lambda p: p.name)
+def test_controlled_scenarios_describe_their_controller(path):
+    import tomllib
+
+    data = tomllib.loads(path.read_text())
+    kind = data["controller"]["type"]
+    word = {"mpc": "MPC", "pi": "PI"}[kind]
+    assert word in data["description"], path
+
+
+# -- a failed or interrupted run keeps what it computed -------------------------------------------
+@pytest.mark.parametrize(("error", "code"), [("SolverError", 3), ("RunInterrupted", 130)])
+def test_a_failed_or_interrupted_simulation_writes_its_partial_rows_and_events(tmp_path, capsys, monkeypatch,
+                                                                               error, code):
+    import tiremodel.errors as errors
+    from tiremodel import runner
+
+    real = runner.simulate
+    path = write(tmp_path, "s.toml", scenario(input={"torque": {"t": [0, 0.1], "value": [0, 3000],
+                                                                 "unit": "N*m"}}))
+
+    def failing(scn, **kw):
+        partial = real(scn, **kw)
+        err = getattr(errors, error)(f"stopped at t = {partial.t[-1]:g} s", time=float(partial.t[-1]))
+        err.partial_result = partial
+        raise err
+
+    monkeypatch.setattr(runner, "simulate", failing)
+    out, events = tmp_path / "r.csv", tmp_path / "e.csv"
+    assert main(["simulate", str(path), "--out", str(out), "--events", str(events)]) == code
+    line = _one_error(capsys, str(path), "written to", str(out), str(events))
+    assert "t = 0.2" in line
+    assert out.read_text().count("\n") == 22 and events.read_text().count("\n") >= 2  # 21 rows; a breakaway
