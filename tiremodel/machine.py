@@ -24,6 +24,7 @@ from .modes import (
     GuardSpec,
     TireMode,
     Transition,
+    armed_in,
     guard_expressions,
     public_mode,
 )
@@ -110,6 +111,10 @@ class ModeMachine:
                              wheel_speed=v_tol / params.tire_radius)
         g = guard_expressions(self.specs, q, X[self.i_mode], X[self.i_brake], scales)
         self.guards = ca.Function("guards", [t, X, U], [g], ["t", "X", "U"], ["g"])
+        # the smallest armed guard of each discrete state: only its own indicators are computed
+        offset = ca.SX.sym("offset", len(self.specs))  # 1e30 disarms a guard for a segment
+        self._min_parts = (t, X, U, offset, q, scales)
+        self._min: dict[tuple[int, int], ca.Function] = {}
         self.names = tuple(s.name for s in self.specs)
         self._handlers: dict[Transition, Callable[..., np.ndarray]] = {
             Transition.BREAK_AWAY: self._break_away,
@@ -136,27 +141,39 @@ class ModeMachine:
         """The guard vector at one state."""
         return np.asarray(self.guards(t, X, U)).ravel()
 
+    def guard_min(self, mode: int, brake: int) -> ca.Function:
+        """(t, X, U, offset) -> the smallest guard armed in (mode, brake), each plus its offset."""
+        f = self._min.get((mode, brake))
+        if f is None:
+            t, X, U, offset, q, scales = self._min_parts
+            terms = [s.indicator(q, scales) + offset[i] for i, s in enumerate(self.specs) if armed_in(s, mode, brake)]
+            f = self._min[(mode, brake)] = ca.Function(
+                f"guard_min_m{mode}_b{brake}".replace("-", "n"), [t, X, U, offset],
+                [ca.mmin(ca.vertcat(*terms)) if terms else ca.SX(1.0)], ["t", "X", "U", "offset"], ["g_min"])
+        return f
+
     def index(self, transition: Transition) -> int | None:
         """Position in the guard vector of the (first) guard with ``transition``; None if the plant has none."""
         return next((i for i, s in enumerate(self.specs) if s.transition is transition), None)
 
-    def crossed(self, t: float, X: np.ndarray, U: np.ndarray, log: EventLog) -> list[int]:
-        """Indices of the guards crossed at (t, X, U), in the table's order.
+    def offsets(self, log: EventLog) -> np.ndarray:
+        """What is added to each guard before it is compared with ``-guard_tol``.
 
-        The stop guard is not armed at the run's start; after it, a state at
-        V_x = 0 exactly has stopped as well ("the first t > 0 with V_x <= 0").
+        1e30 for a guard disarmed in this segment; ``-2 * guard_tol`` for the stop
+        guard, so that V_x = 0 exactly has stopped too ("the first t > 0 with
+        V_x <= 0"); 0 for the others.
         """
-        g = self.guard_values(t, X, U)
-        out = []
-        for i, spec in enumerate(self.specs):
-            if i in log.disarmed:
-                continue
-            if spec.transition is Transition.STOP:
-                if log.t_segment + t > log.t0 and g[i] <= 0.0:
-                    out.append(i)
-            elif g[i] < -self.guard_tol:
-                out.append(i)
-        return out
+        off = np.zeros(len(self.specs))
+        stop = self.index(Transition.STOP)
+        if stop is not None:
+            off[stop] = -2 * self.guard_tol
+        off[list(log.disarmed)] = 1e30
+        return off
+
+    def crossed(self, t: float, X: np.ndarray, U: np.ndarray, log: EventLog) -> list[int]:
+        """Indices of the guards crossed at (t, X, U), in the table's order."""
+        g = self.guard_values(t, X, U) + self.offsets(log)
+        return [int(i) for i in np.flatnonzero(g < -self.guard_tol)]
 
     # -- settling -------------------------------------------------------------------------
     def settle(self, log: EventLog, t: float, X: np.ndarray, U: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -219,7 +236,7 @@ class ModeMachine:
 
     def _table_left(self, log: EventLog, t: float, X: np.ndarray, U: np.ndarray, spec: GuardSpec) -> np.ndarray:
         t_abs = log.t_segment + t
-        log.error = ExtrapolationError(t_abs, self.info(t, X, U)["S"], self.table_range)
+        log.error = ExtrapolationError(t_abs, self.info(t, X, U)["S_table"], self.table_range)
         return self._end(log, t_abs, X, spec.reason)
 
     def _stop(self, log: EventLog, t: float, X: np.ndarray, U: np.ndarray, spec: GuardSpec) -> np.ndarray:
@@ -320,6 +337,19 @@ class ModeMachine:
                 if abs(X[self.i_mode]) == 2:
                     X = self._try_lock(log, 0.0, X, U)
         if self.model.has_brake and self.i_w is not None and X[self.i_w] == 0.0 and self.info(0.0, X, U)["T"] < 0:
-            X = self._wheel_stops(log, 0.0, X, U, next(s for s in self.specs
-                                                        if s.transition is Transition.WHEEL_STOPS))
+            X = self._start_at_rest_braked(log, X, U)
         return self.settle(log, 0.0, X, U)
+
+    def _start_at_rest_braked(self, log: EventLog, X: np.ndarray, U: np.ndarray) -> np.ndarray:
+        """A wheel that starts at Omega = 0 under a brake: held if the brake can, else turning as the road drives it."""
+        spec = next(s for s in self.specs if s.transition is Transition.WHEEL_STOPS)
+        trial = X.copy()
+        trial[self.i_brake] = BrakeState.HELD
+        trial = np.asarray(self.model.brake_lock(trial)).ravel()
+        hold = self.info(0.0, trial, U)["T_hold"]
+        if abs(hold) <= -self.info(0.0, X, U)["T"]:
+            log.record(log.t0, "brake", X[self.i_mode], X[self.i_mode], spec.reason)
+            return trial
+        # the road's torque on the axle is -T_hold: it turns the wheel its way against the brake
+        X[self.i_brake] = BrakeState.FORWARD if hold <= 0 else BrakeState.BACKWARD
+        return X
