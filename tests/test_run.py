@@ -164,3 +164,17 @@ def test_the_library_is_installed_with_the_package_and_found_from_anywhere(tmp_p
     assert proc.returncode == 0 and Path(proc.stdout.strip()).is_file()
     assert main(["library", "--list"]) == 0
     assert "braking/optimal_dry.toml" in capsys.readouterr().out.splitlines()
+
+
+def test_every_shipped_scenario_is_package_data_and_runs_from_another_directory(tmp_path):
+    import fnmatch
+    import tomllib
+
+    globs = tomllib.loads((ROOT / "pyproject.toml").read_text())["tool"]["setuptools"]["package-data"]["scenarios"]
+    for path in shipped_scenarios():
+        rel = path.relative_to(library_path()).as_posix()
+        assert any(fnmatch.fnmatch(rel, g) for g in globs), rel
+        assert "expect" in tomllib.loads(path.read_text()), rel  # every one is a test
+    proc = subprocess.run([sys.executable, "-m", "scenarios", "run", str(library_path("characterisation")),
+                           "--workers", "1"], capture_output=True, text=True, cwd=tmp_path, timeout=300)
+    assert proc.returncode == 0 and len(_lines(proc.stdout, "PASS")) == 3, proc.stdout + proc.stderr
