@@ -41,6 +41,10 @@ def main() -> None:
         (d / "section.toml").write_text("name = 'x'\n[vehicel]\nmass = 1\n")
         (d / "key.toml").write_text("[tire]\ntire_radius = '0.3 m'\n[vehicle]\nmass = '400 kg'\nwheel_inertia = 1.2\n"
                                     "[simulation]\nstop_time = 1\n[initial]\nsped = 1\n")
+        (d / "tire.toml").write_text("[tire]\ntire_radiu = '0.3 m'\n[vehicle]\nmass = '400 kg'\nwheel_inertia = 1.2\n"
+                                     "[simulation]\nstop_time = 1\n")
+        (d / "unit.toml").write_text("[tire]\ntire_radius = '0.3 kg'\n[vehicle]\nmass = '400 kg'\n"
+                                     "wheel_inertia = 1.2\n[simulation]\nstop_time = 1\n")
         cases = [
             ("python -c pass (the floor)", [sys.executable, "-c", "pass"], 0),
             ("tiremodel --help", [exe, "--help"], 0),
@@ -49,7 +53,11 @@ def main() -> None:
             ("simulate: TOML syntax error", [exe, "simulate", str(d / "syntax.toml"), "--out", str(d / "r.csv")], 2),
             ("simulate: unknown section", [exe, "simulate", str(d / "section.toml"), "--out", str(d / "r.csv")], 2),
             ("simulate: --out over the input", [exe, "simulate", str(d / "key.toml"), "--out", str(d / "key.toml")], 2),
-            ("simulate: unknown key (needs pint)", [exe, "simulate", str(d / "key.toml"), "--out", str(d / "r.csv")], 2),
+            ("simulate: unknown key in [initial]", [exe, "simulate", str(d / "key.toml"), "--out", str(d / "r.csv")], 2),
+            ("simulate: unknown tire parameter (loads pint)", [exe, "simulate", str(d / "tire.toml"), "--out",
+                                                               str(d / "r.csv")], 2),
+            ("simulate: wrong unit (loads pint, CasADi)", [exe, "simulate", str(d / "unit.toml"), "--out",
+                                                           str(d / "r.csv")], 2),
         ]
         floor = None
         print(f"{args.repeats} runs each; wall clock of a fresh process\n")

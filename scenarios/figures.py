@@ -180,8 +180,8 @@ def _number(v: Any) -> float:
 
 
 def _label(key: str, value: Any) -> str:
-    if key == "initial.speed":
-        return f"$v_0$ = {value}" + (" m/s" if isinstance(value, (int, float)) else "")
+    if key == "initial.speed":  # a bare number is in m/s
+        return f"$v_0$ = {value}" + (" m/s" if math.isfinite(_number(value)) else "")
     return f"{key} = {value}"
 
 
@@ -202,7 +202,7 @@ def study_figure(rows: Sequence[dict[str, Any]], keys: list[str], title: str = "
     """
     plt = _pyplot()
     from matplotlib.lines import Line2D
-    from matplotlib.ticker import FuncFormatter
+    from matplotlib.ticker import PercentFormatter
 
     rows = [r for r in rows if r.get("status") != "error"]
     friction = [k for k in keys if "friction" in k or "mu_" in k]
@@ -215,7 +215,7 @@ def study_figure(rows: Sequence[dict[str, Any]], keys: list[str], title: str = "
     for r in rows:
         groups.setdefault(tuple(r[k] for k in others), []).append(r)
     fig, (ax, ax2) = plt.subplots(2, 1, figsize=(8, 8), sharex=True, height_ratios=[3, 1.3])
-    for n, (label, grp) in enumerate(groups.items()):
+    for n, (label, grp) in enumerate(sorted(groups.items(), key=lambda kv: [_number(v) for v in kv[0]])):
         grp = sorted(grp, key=lambda r: _number(r[xkey]))
         x = [_number(r[xkey]) for r in grp]
         color = f"C{n % 10}"
@@ -244,7 +244,9 @@ def study_figure(rows: Sequence[dict[str, Any]], keys: list[str], title: str = "
     ax.set_ylabel("stopping distance [m]")
     ax.grid(alpha=0.3, which="both")
     ax2.set_ylabel("over the ideal [%]")
-    ax2.yaxis.set_major_formatter(FuncFormatter(lambda v, _: f"{v:.2f} %"))
+    lo, hi = ax2.get_ylim()  # the excess from 0, so that a spread of 1e-4 points reads as the flat line it is
+    ax2.set_ylim(min(lo, 0.0), max(hi, 0.0) + 0.05 * (max(hi, 0.0) - min(lo, 0.0) or 1.0))
+    ax2.yaxis.set_major_formatter(PercentFormatter(xmax=100))
     ax2.set_xlabel(r"static friction coefficient $\mu_s$" if xkey == "mu_s" else xkey)
     ax2.grid(alpha=0.3)
     ax.set_title(title)

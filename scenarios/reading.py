@@ -63,7 +63,8 @@ def read_toml(path: str | Path) -> dict[str, Any]:
 
 
 def check_sections(data: Mapping[str, Any], file: str) -> None:
-    """Every top-level key is a known section, and the sections are tables.
+    """Every top-level key is a known section, the sections are tables, and the keys of the sections whose
+    keys are fixed here are known.
 
     Raises
     ------
@@ -73,6 +74,10 @@ def check_sections(data: Mapping[str, Any], file: str) -> None:
     for key, value in data.items():
         if key not in SECTIONS:
             raise ScenarioError(f"{key}: unknown section or key" + suggest(key, SECTIONS), file, key)
-        if SECTIONS[key] is not None or key in ("tire", "controller", "optimal_control", "expect"):
+        allowed = SECTIONS[key]
+        if allowed is not None or key in ("tire", "controller", "optimal_control", "expect"):
             if not isinstance(value, dict):
                 raise ScenarioError(f"{key}: must be a table [{key}], not {type(value).__name__}", file, key)
+        for name in value if allowed is not None else ():
+            if allowed is not None and name not in allowed:
+                raise ScenarioError(f"{key}.{name}: unknown key" + suggest(name, allowed), file, f"{key}.{name}")

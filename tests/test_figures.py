@@ -77,4 +77,6 @@ def test_the_study_excess_axis_is_plain_percent():
     fig.canvas.draw()
     ticks = [t.get_text() for t in ax.get_yticklabels() if t.get_text()]
     assert ticks and all(t.endswith("%") and "e" not in t for t in ticks), ticks
+    assert len(set(ticks)) == len(ticks)  # no two ticks read the same
     assert ax.yaxis.get_offset_text().get_text() == ""
+    assert ax.get_ylim()[0] <= 0.0  # the excess drawn from zero: 1e-7 points of spread is no slope
