@@ -75,9 +75,12 @@ def scenario(**sections: Any) -> dict[str, Any]:
     return merged(BASE, **sections)
 
 
-def write(tmp_path: Path, name: str, data: dict[str, Any] | str) -> Path:
+def write(tmp_path: Path, name: str, data: dict[str, Any] | str | bytes) -> Path:
     path = tmp_path / name
-    path.write_text(data if isinstance(data, str) else dump_toml(data))
+    if isinstance(data, bytes):
+        path.write_bytes(data)
+    else:
+        path.write_text(data if isinstance(data, str) else dump_toml(data))
     return path
 
 
@@ -299,6 +302,25 @@ BAD_INPUTS: list[tuple[str, Any, list[str]]] = [
     ("profile-value-unit", _bad(input={"torque": {"t": [0, 1], "value": [0, 1], "unit": "N"}}),
      ["input.torque.value"]),
     ("rig-and-vehicle", dict(scenario(), rig={"speed": 10, "wheel_speed": 33, "normal_force": 4000}), ["rig"]),
+    # issue 10: nothing misread silently, one clear line
+    ("controller-typo-type", _bad(controller={"typ": "mpc"}), ["controller.typ", "did you mean 'type'"]),
+    ("controller-none-with-keys", _bad(controller={"type": "none", "horizon": 10}),
+     ["controller.horizon", 'type = "none"']),
+    ("controller-mpc-typo", _bad(controller={"type": "mpc", "horizn": 10}), ["controller.horizn", "'horizon'"]),
+    ("pi-negative-sample-time", _bad(controller={"type": "pi", "sample_time": "-10 ms"}),
+     ["controller.sample_time", "must be > 0"]),
+    ("unknown-qp-solver", _bad(controller={"type": "mpc", "qp_solver": "nosuchsolver"}),
+     ["controller.qp_solver", "nosuchsolver", "qrqp"]),
+    ("optimal-control-typo", _bad(optimal_control={"max_brake_torqe": 1}), ["optimal_control.max_brake_torqe"]),
+    ("expect-min-above-max", dict(scenario(), expect={"min_stopping_distance": "50 m",
+                                                      "max_stopping_distance": "40 m"}),
+     ["expect.min_stopping_distance", "expect.max_stopping_distance", "no run can meet both"]),
+    ("mass-1e300", _bad(vehicle={"mass": 1e300}), ["vehicle.mass", "plausible"]),
+    ("radius-1e300", _bad(tire={"tire_radius": 1e300}), ["tire.tire_radius", "plausible"]),
+    ("radius-3-km", _bad(tire={"tire_radius": "3 km"}), ["tire.tire_radius", "3 km", "plausible"]),
+    ("speed-1e300", _bad(initial={"speed": 1e300}), ["initial.speed", "plausible"]),
+    ("wheel-inertia-1e-300", _bad(vehicle={"wheel_inertia": 1e-300}), ["vehicle.wheel_inertia", "plausible"]),
+    ("not-utf8", 'name = "caf\xe9"\n'.encode("latin-1"), ["not UTF-8"]),
 ]
 
 

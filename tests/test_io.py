@@ -71,45 +71,12 @@ def test_a_sweep_into_a_missing_directory_fails_before_any_solve(tmp_path, capsy
     _one_error(capsys, "--out", "does not exist")
 
 
-# -- [controller], [optimal_control], [expect] read strictly -----------------------------------
-BAD = [
-    ({"controller": {"typ": "mpc"}}, ["controller.typ", "did you mean 'type'"]),
-    ({"controller": {"type": "none", "horizon": 10}}, ["controller.horizon", 'type = "none"']),
-    ({"controller": {"type": "mpc", "horizn": 10}}, ["controller.horizn", "did you mean 'horizon'"]),
-    ({"controller": {"type": "pi", "sample_time": "-10 ms"}}, ["controller.sample_time", "must be > 0"]),
-    ({"controller": {"type": "mpc", "qp_solver": "nosuchsolver"}}, ["controller.qp_solver", "qrqp"]),
-    ({"optimal_control": {"max_brake_torqe": 1}}, ["optimal_control.max_brake_torqe"]),
-    ({"expect": {"min_stopping_distance": "50 m", "max_stopping_distance": "40 m"}},
-     ["expect.min_stopping_distance", "expect.max_stopping_distance", "no run can meet both"]),
-    ({"vehicle": {"mass": 1e300}}, ["vehicle.mass", "plausible"]),
-    ({"tire": {"tire_radius": 1e300}}, ["tire.tire_radius", "plausible"]),
-    ({"tire": {"tire_radius": "3 km"}}, ["tire.tire_radius", "3 km", "plausible"]),
-    ({"initial": {"speed": 1e300}}, ["initial.speed", "plausible"]),
-    ({"vehicle": {"wheel_inertia": 1e-300}}, ["vehicle.wheel_inertia", "plausible"]),
-]
-
-
-@pytest.mark.parametrize(("sections", "needles"), BAD, ids=[n[0] for _, n in BAD])
-def test_bad_input_is_one_line_naming_the_key_and_nothing_is_written(tmp_path, capsys, sections, needles):
-    path = write(tmp_path, "bad.toml", scenario(**sections))
-    out = tmp_path / "r.csv"
-    assert main(["simulate", str(path), "--out", str(out)]) == 2
-    _one_error(capsys, str(path), *needles)
-    assert not out.exists()
-
-
+# -- misread silently: the bad cases of issue 10 are in tests/test_cli.py's BAD_INPUTS table --------
 def test_an_ignored_table_is_not_checked_against_the_slip_vector(tmp_path, capsys):
     path = write(tmp_path, "s.toml", scenario(tire={"kinetic_friction_coefficient_vector": [0.5, 0.4]}))
     assert main(["simulate", str(path), "--out", str(tmp_path / "r.csv")]) == 0
     err = capsys.readouterr().err
     assert "tire.kinetic_friction_coefficient_vector is ignored" in err
-
-
-def test_a_file_that_is_not_utf8_is_named(tmp_path, capsys):
-    path = tmp_path / "latin1.toml"
-    path.write_bytes('name = "caf\xe9"\n'.encode("latin-1"))
-    assert main(["simulate", str(path), "--out", str(tmp_path / "r.csv")]) == 2
-    _one_error(capsys, str(path), "not UTF-8")
 
 
 def test_version():
