@@ -11,7 +11,8 @@ How a run goes (tire-model.md, sections 6 and 11):
    that an input jump crossed switches the mode at that instant.
 3. IDAS integrates the DAE without event handling over a stretch of
    detection points (the output grid, subdivided so that no two points are
-   more than ``SolverOptions.check_step`` apart). Every guard of the mode
+   more than ``SolverOptions.check_step`` apart, a twentieth of the carcass's
+   period for a compliant tire). Every guard of the mode
    table is evaluated at every point. At the first point where one is crossed,
    the crossing is bracketed between that point and the one before and
    located by regula falsi (Illinois) on IDAS's solution, integrating from the
@@ -87,7 +88,10 @@ class SolverOptions:
         built, once, for each number of points a run asks for).
     check_step : float
         Largest distance between two detection points [s]: the guards are
-        evaluated at least this often, whatever the output step.
+        evaluated at least this often, whatever the output step; for a
+        compliant tire at most a twentieth of the carcass's natural period
+        (:attr:`PlantModel.natural_period`), so that no oscillation can take a
+        guard across zero and back between two points.
     guard_tol : float
         A guard (scaled to order one) counts as crossed below ``-guard_tol``.
     time_tol : float
@@ -101,7 +105,7 @@ class SolverOptions:
     reltol: float = 1e-9
     abstol_scale: float = 1.0
     chunk: int = 4096
-    check_step: float = 1e-3
+    check_step: float = 1e-2
     guard_tol: float = 1e-9
     time_tol: float = 1e-10
     max_events: int = 200000
@@ -190,11 +194,14 @@ class HybridSimulator:
         self.nx = len(model.state_names)
         self.nu = model.n_inputs
         self._integrators: dict[int, ca.Function] = {}
-        # every output and the stored energy stacked in one matrix, evaluated on all rows at once
+        # every output and the stored energy stacked in one matrix, evaluated on all rows at once; the
+        # algebraic states of a row are its closed form (F_x and T of the mode), exact where IDAS's z is
+        # only as good as its last Newton iteration
         ts, Xs, Zs, Us = ca.SX.sym("t"), ca.SX.sym("X", self.nx), ca.SX.sym("Z", 2), ca.SX.sym("U", self.nu)
         self._output_names = list(model.outputs.name_out()) + ["E_stored"]
+        Z_rows = model.z_guess(ts, Xs, Us)
         self._stacked = ca.Function("stacked_outputs", [ts, Xs, Zs, Us],
-                                    [ca.vertcat(*model.outputs(ts, Xs, Zs, Us), model.stored_energy(Xs))])
+                                    [ca.vertcat(*model.outputs(ts, Xs, Z_rows, Us), model.stored_energy(Xs))])
         tau, P = ca.SX.sym("tau"), ca.SX.sym("P", 2)  # P: segment time at tau = 0 [s], step length [s]
         ode, alg = model.dae(P[0] + P[1] * tau, Xs, Zs, Us)
         self._dae = {"t": tau, "x": Xs, "z": Zs, "p": P, "u": Us, "ode": P[1] * ode, "alg": alg}
@@ -210,6 +217,8 @@ class HybridSimulator:
                 "abstolv": list(np.concatenate([self.model.abstol, [1e-9, 1e-9]]) * self.options.abstol_scale),
                 "max_num_steps": self.options.max_steps,
                 "calc_ic": True,
+                # z (F_x, T) follows x algebraically: its error is the Newton solve's, not the error test's
+                "suppress_algebraic": True,
             }
             F = ca.integrator(f"tire_idas_{n}", "idas", self._dae, 0.0, [float(k) for k in range(1, n + 1)], opts)
             self._integrators[n] = F
@@ -424,7 +433,7 @@ class HybridSimulator:
                 # a row at the segment's start shows the state after the input's step (right-continuous)
                 U_row = self._inputs(inputs, ta, X[i_x], held, nudge=False)
                 U_row[-2:] = U[-2:]
-                run.store(X[:, None], np.asarray(self.model.z_guess(0.0, X, U_row)), U_row, np.zeros(1),
+                run.store(X[:, None], self.machine.z(0.0, X, U_row)[:, None], U_row, np.zeros(1),
                           np.zeros(1, dtype=int))
             end = tb + 1e-12 if s == len(bounds) - 2 else tb - 1e-9
             last = int(np.searchsorted(grid, end, side="right"))
@@ -444,7 +453,8 @@ class HybridSimulator:
         if not len(ends) or abs(ends[-1] - length) > 1e-12:
             ends, flags = np.append(ends, length), np.append(flags, False)
         starts = np.concatenate([[0.0], ends[:-1]])
-        parts = np.maximum(1, np.ceil((ends - starts) / self.options.check_step - 1e-9)).astype(int)
+        step = min(self.options.check_step, self.model.natural_period / 20)
+        parts = np.maximum(1, np.ceil((ends - starts) / step - 1e-9)).astype(int)
         if (parts == 1).all():
             return ends, flags
         owner = np.repeat(np.arange(len(ends)), parts)
@@ -459,7 +469,7 @@ class HybridSimulator:
         """Integrate one segment through ``points``, handling every guard crossing on the way."""
         log, machine = run.log, self.machine
         pos = 0.0
-        Z = np.asarray(self.model.z_guess(0.0, X, U)).ravel()
+        Z = self.machine.z(0.0, X, U)
         i = 0
         while i < len(points):
             h = points[i] - pos
@@ -492,7 +502,7 @@ class HybridSimulator:
             if log.stop is not None:
                 self._store_stop(run, U)
                 return X
-            Z = np.asarray(self.model.z_guess(pos, X, U)).ravel()
+            Z = self.machine.z(pos, X, U)
         return X
 
     def _equal_steps(self, points: np.ndarray, i: int, pos: float, h: float) -> int:
@@ -629,7 +639,7 @@ class HybridSimulator:
         run.grid = run.grid.copy()
         run.grid[i] = t_stop
         tau = t_stop - run.log.t_segment
-        run.store(X_stop[:, None], np.asarray(self.model.z_guess(tau, X_stop, U)), U, np.array([tau]),
+        run.store(X_stop[:, None], self.machine.z(tau, X_stop, U)[:, None], U, np.array([tau]),
                   np.zeros(1, dtype=int))
 
     def measure(self, X: np.ndarray, U: np.ndarray) -> dict[str, float]:
