@@ -283,10 +283,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
     def show(run: Any, done: int, total: int) -> None:
         if sys.stderr.isatty():
             print("\r\033[K", end="", file=sys.stderr)
-        if run.status == "error":
-            print(f"ERROR {run.message}", flush=True)
-        else:
-            print(f"{run.status.upper()} {run.name} ({run.file}): " + "; ".join(run.checks), flush=True)
+        print(run.line(), flush=True)
         progress_line(done, total, run.file)
 
     runs = run_files(files, workers=args.workers, report=report, on_result=show)

@@ -67,6 +67,30 @@ class ScenarioRun:
     seconds: float = 0.0
     outputs: dict[str, str] = field(default_factory=dict)
     notes: list[str] = field(default_factory=list)
+    detail: str = ""
+
+    def line(self) -> str:
+        """The run's line on stdout: verdict, name, file, each measured figure beside its bound, and a detail."""
+        if self.status == "error":
+            return f"ERROR {self.message}"
+        tail = f" [{self.detail}]" if self.detail else ""
+        return f"{self.status.upper()} {self.name} ({self.file}): " + "; ".join(self.checks) + tail
+
+
+def _detail(summary: dict[str, Any] | None) -> str:
+    """One phrase on the controller or the optimal plan, beside the checks."""
+    if not summary:
+        return ""
+    if summary.get("type") == "optimal_control":
+        h = summary.get("hybrid") or {}
+        hd = h.get("stopping_distance_m")
+        replay = f"{hd:.4f} m" if hd is not None else "not stopped"
+        return (f"judged on the hybrid replay: {replay}, traction {100 * h.get('traction_fraction', 0):.1f} %; "
+                f"plan {summary['stopping_distance_m']:.4f} m on the smooth model, ideal "
+                f"{summary['ideal_distance_m']:.4f} m")
+    st = summary.get("solve_time_ms") or {}
+    return (f"{summary.get('type')}: {summary.get('steps')} steps, {summary.get('failures')} failures, solve time "
+            f"median {st.get('median', 0):.3g} ms, max {st.get('max', 0):.3g} ms")
 
 
 def find_scenarios(paths: Sequence[str | Path]) -> list[Path]:
@@ -126,7 +150,7 @@ def run_file(file: str | Path, report: str | Path | None = None, stem: str = "")
     run = ScenarioRun(file, "pass" if ok else "fail", EXIT_OK if ok else EXIT_FAILED, name=scn.name,
                       description=str(scn.data.get("description", "")).strip(), kind=outcome.kind.value,
                       checks=checks if scn.expect else ["no [expect]"], figures=_finite(measure(outcome.result)),
-                      summary=_finite(outcome.summary), notes=list(outcome.notes))
+                      summary=_finite(outcome.summary), notes=list(outcome.notes), detail=_detail(outcome.summary))
     if report is not None:
         from .figures import plot_plan, plot_result
 
