@@ -135,3 +135,25 @@ def test_a_bad_case_is_rejected_before_any_runs(case_file, tmp_path, capsys):
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "initial.speed" in err[0] and "fast" in err[0]
     assert not out.exists()
+
+
+def test_a_case_whose_solver_fails_is_an_error_row_and_the_others_run(case_file, tmp_path, capsys, monkeypatch):
+    import scenarios.sweep as sweep
+    from tiremodel.errors import SolverError
+
+    real = sweep.run_scenario
+
+    def flaky(scn, **kw):
+        if scn.initial.speed == 10.0:
+            raise SolverError("IDAS failed at t = 0.1 s: too much work", time=0.1)
+        return real(scn, **kw)
+
+    monkeypatch.setattr(sweep, "run_scenario", flaky)
+    out = tmp_path / "r.csv"
+    code = main(["sweep", str(case_file), *_grid(TORQUES[-2:], SPEEDS[:2]), "--out", str(out), "--workers", "1"])
+    rows = {int(r["case"]): r for r in _rows(out)}
+    assert code == 3 and sorted(rows) == [0, 1, 2, 3]
+    assert [rows[i]["status"] for i in range(4)] == ["pass", "error", "pass", "error"]
+    assert "too much work" in rows[1]["message"] and rows[1]["mean_acceleration"] == ""
+    err = capsys.readouterr().err
+    assert "case 1" in err and "too much work" in err
