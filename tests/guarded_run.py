@@ -29,7 +29,7 @@ import numpy as np
 from scenario_data import dump_toml
 from tiremodel.invariants import find_violations
 from tiremodel.results import SimulationResult
-from tiremodel.scenario import parse_scenario
+from scenarios.format import parse_scenario
 
 TIME_LIMIT = 60.0
 """Seconds a worker may take for one scenario before it counts as a hang (a guard, not a speed test).
@@ -73,12 +73,12 @@ class Outcome:
 def _serve(conn: Any) -> None:
     """The worker: receive (how, scenario mapping), send back Outcomes, until None arrives.
 
-    ``how`` is ``"cli"`` (:func:`tiremodel.cli.run_scenario`, what ``tiremodel
-    simulate`` runs: open loop or with the scenario's controller) or ``"raw"``
+    ``how`` is ``"cli"`` (:func:`scenarios.dispatch.run_scenario` with
+    ``optimize=False``, what ``tiremodel simulate`` runs: open loop or with the scenario's controller) or ``"raw"``
     (the simulator's own ``run``, CasADi's stderr captured instead of silenced).
     """
     warnings.filterwarnings("ignore")
-    from tiremodel.cli import run_scenario
+    from scenarios.dispatch import run_scenario
     from tiremodel.errors import TireModelError
 
     conn.send("ready")
@@ -93,7 +93,7 @@ def _serve(conn: Any) -> None:
             if how == "raw":
                 result, stderr = _raw_run(scn)
             else:
-                result = run_scenario(scn)[0]
+                result = run_scenario(scn, optimize=False).result
             out = Outcome(result, stderr=stderr)
         except TireModelError as exc:
             out = Outcome(exc.partial_result, type(exc).__name__, str(exc))

@@ -21,8 +21,8 @@ import pytest
 
 from guarded_run import RUNNER, problems, report
 from scenario_data import dump_toml, merged
-from tiremodel.cli import main
-from tiremodel.scenario import load_scenario, parse_scenario
+from scenarios.cli import main
+from scenarios.format import load_scenario, parse_scenario
 
 ROOT = Path(__file__).resolve().parents[1]
 TRACTION = "Tire is initially in traction"

@@ -10,7 +10,7 @@ initial speeds at, above and below zero, torque programmes of drive and brake
 with steps and ramps, normal forces with lift-off ramps and steps through
 ``F_vertical_threshold``, and ``stop_when = "stopped"``.
 
-Each one is parsed by :func:`tiremodel.scenario.parse_scenario` and run by
+Each one is parsed by :func:`scenarios.format.parse_scenario` and run by
 :func:`tiremodel.runner.simulate` in a guarded worker (tests/guarded_run.py),
 and must either succeed or end in an error the scenario allows
 (``ExtrapolationError`` under Error extrapolation, ``InconsistentStateError``
