@@ -130,15 +130,28 @@ def _finite(v: Any) -> Any:
 
 
 def run_file(file: str | Path, report: str | Path | None = None, stem: str = "") -> ScenarioRun:
-    """Run one scenario file and judge it; with ``report``, write its results and figure under ``report/stem``."""
+    """Run one scenario file and judge it; with ``report``, write its results and figure under ``report/stem``.
+
+    Never raises: bad input and solver failures are the scenario's error (codes 2 and 3), and so is anything
+    unforeseen (a bug, a report file that cannot be written), which is reported as an internal error (3).
+    """
+    start = time.perf_counter()
+    try:
+        return _run_file(str(file), report, stem, start)
+    except KeyboardInterrupt:
+        raise
+    except Exception as exc:
+        return ScenarioRun(str(file), "error", EXIT_SOLVER, message=f"{file}: internal error: "
+                           f"{type(exc).__name__}: {exc}", seconds=time.perf_counter() - start)
+
+
+def _run_file(file: str, report: str | Path | None, stem: str, start: float) -> ScenarioRun:
     import json
 
     from .dispatch import RunKind, run_scenario
     from .expect import check_expectations, measure
     from .format import load_scenario
 
-    start = time.perf_counter()
-    file = str(file)
     try:
         scn = load_scenario(file)
         outcome = run_scenario(scn)
@@ -178,7 +191,7 @@ def run_file(file: str | Path, report: str | Path | None = None, stem: str = "")
 
 
 def pool_context() -> Any:
-    """The start method of the worker processes: fork where there is one (no re-import per worker), else spawn."""
+    """The start method of the worker processes: fork where there is one, else spawn."""
     methods = multiprocessing.get_all_start_methods()
     return multiprocessing.get_context("fork" if "fork" in methods else "spawn")
 

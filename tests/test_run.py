@@ -178,3 +178,23 @@ def test_every_shipped_scenario_is_package_data_and_runs_from_another_directory(
     proc = subprocess.run([sys.executable, "-m", "scenarios", "run", str(library_path("characterisation")),
                            "--workers", "1"], capture_output=True, text=True, cwd=tmp_path, timeout=300)
     assert proc.returncode == 0 and len(_lines(proc.stdout, "PASS")) == 3, proc.stdout + proc.stderr
+
+
+def test_an_unforeseen_error_in_one_scenario_is_its_error_and_the_others_run(tmp_path, capsys, monkeypatch):
+    import scenarios.dispatch as dispatch
+
+    real = dispatch.run_scenario
+
+    def buggy(scn, **kw):
+        if scn.name == "buggy":
+            raise ZeroDivisionError("a bug")
+        return real(scn, **kw)
+
+    monkeypatch.setattr(dispatch, "run_scenario", buggy)
+    write(tmp_path, "a.toml", _passing("buggy"))
+    write(tmp_path, "b.toml", _passing())
+    assert main(["run", str(tmp_path), "--workers", "1"]) == 3
+    out = capsys.readouterr().out
+    assert len(_lines(out, "PASS")) == 1
+    (error,) = _lines(out, "ERROR")
+    assert "a.toml: internal error: ZeroDivisionError: a bug" in error
