@@ -47,10 +47,11 @@ carries no force at v_s = 0, so that is how it ends the deceleration or holds
 the car on a grade.
 
 Followable by the hybrid tire. The optimum of the smooth law sits at the peak
-of its force-slip curve, at F_s = mu_s*N itself; the hybrid tire, which sticks
-until the force it must carry exceeds F_s, breaks away at such a torque (played
-open loop, the unmargined dry optimum slips at t = 0 and slides on the kinetic
-coefficient). So the plan is kept inside a traction margin, as the MPC is: at
+of its force-slip curve, 99.8 to 99.9 % of F_s = mu_s*N: a torque within a hair
+of the one at which the hybrid tire, which sticks until the force it must carry
+exceeds F_s, breaks away (without the constraint below, the dry plan's torque
+came within 1 N*m of it, and played open loop it slipped at t = 0 and slid on
+the kinetic coefficient). So the plan is kept inside a traction margin, as the MPC is: at
 every collocation point the road force that the planned torque asks of a
 rolling tire, the quarter car's own ``traction_force_required``, is at most
 ``traction_margin`` times the static limit F_s. That is the hybrid model's
@@ -197,8 +198,8 @@ class BrakingSolution:
         |v_s| <= v_traction_threshold, else the sign of v_s).
     summary : dict
         ``objective, stopping_distance_m, stopping_time_s, status, solve_time_s,
-        iterations, ideal_distance_m, locked_wheel_distance_m,
-        discretisation_error_estimate`` and the grids solved (``levels``).
+        iterations, v0_m_s, mu_s, mu_k, ideal_distance_m, locked_wheel_distance_m,
+        discretisation_error_estimate, traction_margin`` and the grids solved (``levels``).
     warm : dict
         The solution in normalised variables, to warm-start another problem.
     """
@@ -352,8 +353,8 @@ def _interval_function(pb: BrakingProblem, tau_c: np.ndarray) -> ca.Function:
     """One collocation interval as an SX function: the grid maps it, so its derivatives are built once.
 
     (start [3], pts [3 x DEGREE], h, t0, lo, hi) -> (residuals of x and V_x [2 x DEGREE], Omega >= 0
-    [1 x DEGREE], T [1 x DEGREE], traction margins >= 0 [2 x DEGREE]), all normalised; h and t0 are the interval's duration and start, [lo, hi]
-    the stretch of road (normalised x) its phase reads the profiles on.
+    [1 x DEGREE], T [1 x DEGREE], traction margins >= 0 [2 x DEGREE]), all normalised; h and t0 are the
+    interval's duration and start, [lo, hi] the stretch of road (normalised x) its phase reads the profiles on.
     """
     C = _derivative_matrix(tau_c)
     start, pts = ca.SX.sym("start", 3), ca.SX.sym("pts", 3, DEGREE)
