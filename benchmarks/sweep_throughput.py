@@ -8,8 +8,9 @@ Two sweeps of ``tiremodel sweep`` (the command line, as a user runs it), each on
 
 The Dask cluster is a real one: ``dask scheduler`` and ``dask worker --nworkers 2 --nthreads 1`` started as
 processes of this environment, and the sweep given its address (``--dask tcp://127.0.0.1:PORT``). The table
-gives cases/s and the ratio to one local worker, measured in this one run; each sweep's RESULTS.csv is
-compared with the 1-worker one (same figures).
+gives cases/s and the ratio to one local worker, measured in this one run, and the mean time a case took
+in its worker (from RESULTS.csv's wall_time: when it grows with the workers, they competed for the cores);
+each sweep's RESULTS.csv is compared with the 1-worker one (same figures).
 
 Usage: ``python benchmarks/sweep_throughput.py``
 """
@@ -63,14 +64,16 @@ def _free_port() -> int:
         return int(s.getsockname()[1])
 
 
-def _sweep(exe: str, file: str, grid: list[str], out: Path, where: list[str]) -> tuple[float, int]:
+def _sweep(exe: str, file: str, grid: list[str], out: Path, where: list[str]) -> tuple[float, int, float]:
+    """Wall time of the sweep, its cases, and the mean wall time of a case in its worker (RESULTS.csv)."""
     start = time.perf_counter()
     proc = subprocess.run([exe, "sweep", file, *grid, "--out", str(out), *where], capture_output=True, text=True)
     wall = time.perf_counter() - start
     if proc.returncode not in (0, 1):
         sys.exit(f"sweep failed ({proc.returncode}): {proc.stderr.strip()}")
     with open(out, newline="") as fh:
-        return wall, sum(1 for _ in csv.DictReader(fh))
+        rows = list(csv.DictReader(fh))
+    return wall, len(rows), sum(float(r["wall_time"]) for r in rows) / len(rows)
 
 
 def _figures(path: Path) -> dict[str, tuple[str, ...]]:
@@ -99,8 +102,9 @@ def main() -> None:
                                           stderr=subprocess.DEVNULL))
             time.sleep(5)
         try:
-            print("| sweep | executor | cases | wall s | cases/s | vs 1 worker | same figures |")
-            print("|---|---|---:|---:|---:|---:|---|")
+            print("| sweep | executor | cases | wall s | cases/s | vs 1 worker | mean case s in its worker | "
+                  "same figures |")
+            print("|---|---|---:|---:|---:|---:|---:|---|")
             for label, (file, grid) in GRIDS.items():
                 path = file if Path(file).is_absolute() else str(d / file)
                 base = None
@@ -110,12 +114,13 @@ def main() -> None:
                     runs.append(("Dask, 2 worker processes", ["--dask", address]))
                 for name, where in runs:
                     out = d / f"{abs(hash((label, name)))}.csv"
-                    wall, n = _sweep(exe, path, grid, out, where)
+                    wall, n, per_case = _sweep(exe, path, grid, out, where)
                     rate = n / wall
                     base = base or rate
                     ref = ref or _figures(out)
                     same = "yes" if _figures(out) == ref else "NO"
-                    print(f"| {label} | {name} | {n} | {wall:.2f} | {rate:.2f} | {rate / base:.2f} | {same} |")
+                    print(f"| {label} | {name} | {n} | {wall:.2f} | {rate:.2f} | {rate / base:.2f} | {per_case:.3f} | "
+                          f"{same} |")
         finally:
             for p in reversed(procs):
                 p.terminate()
