@@ -216,7 +216,7 @@ class HybridSimulator:
                 "reltol": self.options.reltol,
                 "abstolv": list(np.concatenate([self.model.abstol, [1e-9, 1e-9]]) * self.options.abstol_scale),
                 "max_num_steps": self.options.max_steps,
-                "calc_ic": True,
+                "calc_ic": False,  # z0 is the closed form of the mode: consistent already
                 # z (F_x, T) follows x algebraically: its error is the Newton solve's, not the error test's
                 "suppress_algebraic": True,
             }
@@ -412,7 +412,9 @@ class HybridSimulator:
         i_x = self.model.index("x")
         held: float | None = 0.0 if controller is not None else None
         X = self._x0(initial, inputs)
-        log.inputs_at = lambda tau, Xs: self._inputs(inputs, log.t_segment + tau, float(Xs[i_x]), held)
+        # within a segment the pieces over time are the segment's (their time runs from its start); only the
+        # pieces over distance change, with x
+        log.inputs_at = lambda tau, Xs: self._inputs(inputs, log.t_segment, float(Xs[i_x]), held)
         i_stop = self.machine.index(Transition.STOP)
         for s, (ta, tb) in enumerate(zip(bounds[:-1], bounds[1:])):
             log.t_segment = ta
