@@ -137,3 +137,26 @@ def test_a_failed_or_interrupted_simulation_writes_its_partial_rows_and_events(t
     line = _one_error(capsys, str(path), "written to", str(out), str(events))
     assert "t = 0.2" in line
     assert out.read_text().count("\n") == 22 and events.read_text().count("\n") >= 2  # 21 rows; a breakaway
+
+
+def test_a_failed_closed_loop_writes_the_controller_summary_it_carries(tmp_path, capsys, monkeypatch):
+    """The CLI's side: a closed loop that fails with ``controller_summary`` on its error (the steps taken so
+    far) gets RESULT.controller.json beside the partial rows."""
+    import mpc.closed_loop as closed_loop
+    import tiremodel.errors as errors
+    from tiremodel import runner
+
+    def failing(scn):
+        err = errors.SolverError("IDAS failed at t = 0.1 s", time=0.1)
+        err.partial_result = runner.simulate(scn)
+        err.controller_summary = {"type": "pi", "steps": 10, "failures": 0,
+                                  "solve_time_ms": {"median": 0.1, "p99": 0.2, "max": 0.3}}
+        raise err
+
+    monkeypatch.setattr(closed_loop, "simulate_closed_loop", failing)
+    path = write(tmp_path, "s.toml", scenario(controller={"type": "pi"}))
+    out = tmp_path / "r.csv"
+    assert main(["simulate", str(path), "--out", str(out)]) == 3
+    line = _one_error(capsys, "r.controller.json")
+    assert "written to" in line and out.exists()
+    assert json.loads((tmp_path / "r.controller.json").read_text())["steps"] == 10
