@@ -54,7 +54,7 @@ def main() -> None:
             ("simulate: unknown section", [exe, "simulate", str(d / "section.toml"), "--out", str(d / "r.csv")], 2),
             ("simulate: --out over the input", [exe, "simulate", str(d / "key.toml"), "--out", str(d / "key.toml")], 2),
             ("simulate: unknown key in [initial]", [exe, "simulate", str(d / "key.toml"), "--out", str(d / "r.csv")], 2),
-            ("simulate: unknown tire parameter (loads pint)", [exe, "simulate", str(d / "tire.toml"), "--out",
+            ("simulate: unknown tire parameter (loads CasADi)", [exe, "simulate", str(d / "tire.toml"), "--out",
                                                                str(d / "r.csv")], 2),
             ("simulate: wrong unit (loads pint, CasADi)", [exe, "simulate", str(d / "unit.toml"), "--out",
                                                            str(d / "r.csv")], 2),

@@ -2,7 +2,7 @@
 
 The toolkit reads values as a user writes them (``"13 in"``, ``"32 psi"``,
 ``"3000 rpm"``, ``"2 %"``) and works in SI inside. This module holds the one
-pint registry of the toolkit, :data:`ureg`, and converts with it; everything
+pint registry of the toolkit, :data:`ureg` (built on first use), and converts with it; everything
 it returns is a plain :class:`float` (or a tuple of them), so pint never
 reaches the numerics.
 
@@ -37,21 +37,35 @@ import math
 import numbers
 import re
 from collections.abc import Callable, Mapping, Sequence
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
-import pint
 
 from .errors import ParameterError
 
-__all__ = ["ureg", "Kind", "to_si", "vector_to_si"]
+if TYPE_CHECKING:
+    import pint
 
-ureg: pint.UnitRegistry = pint.UnitRegistry()
-"""The toolkit's one unit registry."""
+__all__ = ["ureg", "Kind", "to_si", "vector_to_si"]  # noqa: F822 - ureg is the module's __getattr__
 
-# The reference page lists inertia in lbm*in^2 and lbm*ft^2; pint spells the
-# avoirdupois pound "lb".
-ureg.define("@alias pound = lbm")
+
+@functools.lru_cache(maxsize=1)
+def _registry() -> pint.UnitRegistry:
+    """The toolkit's one unit registry, built on first use: pint is loaded only when a value carries a unit
+    (a bare number is SI already), so checks that need no unit answer before it loads."""
+    import pint
+
+    registry: pint.UnitRegistry = pint.UnitRegistry()
+    # The reference page lists inertia in lbm*in^2 and lbm*ft^2; pint spells the
+    # avoirdupois pound "lb".
+    registry.define("@alias pound = lbm")
+    return registry
+
+
+def __getattr__(name: str) -> Any:
+    if name == "ureg":  # the registry, as ``tiremodel.units.ureg``
+        return _registry()
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
 
 _ANGLE = "radian"
 
@@ -62,10 +76,10 @@ def _shape(unit: pint.Unit) -> tuple[Any, float] | None:
     The power of the angle is 1 for rad/s and rpm, 0 for Hz and 2 for sr.
     """
     try:
-        _, root = ureg.get_root_units(unit)
+        _, root = _registry().get_root_units(unit)
     except Exception:  # an overflowing power such as km**9999999
         return None
-    powers = dict(ureg.Quantity(1.0, root).unit_items())
+    powers = dict(_registry().Quantity(1.0, root).unit_items())
     return unit.dimensionality, float(powers.get(_ANGLE, 0).real)
 
 
@@ -105,7 +119,7 @@ class Kind(enum.Enum):
     @property
     def unit(self) -> pint.Unit:
         """The SI unit as a pint unit."""
-        return ureg.parse_units(self.si_unit)
+        return _registry().parse_units(self.si_unit)
 
     @property
     def dimensionality(self) -> pint.util.UnitsContainer:
@@ -118,11 +132,11 @@ class Kind(enum.Enum):
         return _shape(self.unit)
 
 
-# Shapes that match no kind but deserve a name in an error message.
-_OTHER_NOUNS = {
-    _shape(ureg.parse_units("rad")): "an angle",
-    _shape(ureg.parse_units("Hz")): "a frequency, with no angle",
-}
+@functools.lru_cache(maxsize=1)
+def _other_nouns() -> dict[Any, str]:
+    """Shapes that match no kind but deserve a name in an error message."""
+    parse = _registry().parse_units
+    return {_shape(parse("rad")): "an angle", _shape(parse("Hz")): "a frequency, with no angle"}
 
 _NUMBER = r"[+-]?(?:(?:\d+(?:\.\d*)?|\.\d+)(?:[eE][+-]?\d+)?|inf(?:inity)?|nan)"
 _QUANTITY_RE = re.compile(rf"\s*(?P<number>{_NUMBER})\s*(?P<unit>.*?)\s*", re.IGNORECASE)
@@ -145,20 +159,20 @@ def _describe(unit: pint.Unit) -> str:
     for kind in Kind:
         if kind.shape == shape:
             return kind.noun
-    return _OTHER_NOUNS.get(shape, f"dimension {unit.dimensionality}") if shape else "an unusable unit"
+    return _other_nouns().get(shape, f"dimension {unit.dimensionality}") if shape else "an unusable unit"
 
 
 @functools.lru_cache(maxsize=512)
 def _factor(unit_text: str, kind: Kind) -> float:
     """The factor that takes a magnitude in ``unit_text`` to the SI unit of ``kind``."""
     try:
-        unit = ureg.parse_units(unit_text)
+        unit = _registry().parse_units(unit_text)
     except Exception:  # pint raises many types here, tokenize and assert among them
         raise _Rejected(f'has an unknown unit "{unit_text}"') from None
     factor = math.nan
     if _shape(unit) == kind.shape:
         try:
-            factor = float(ureg.Quantity(1.0, unit).to(kind.unit).magnitude)
+            factor = float(_registry().Quantity(1.0, unit).to(kind.unit).magnitude)
         except Exception:  # offset units, overflowing powers
             pass
     if not math.isfinite(factor):
