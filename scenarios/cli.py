@@ -21,7 +21,7 @@ import sys
 import traceback
 from collections.abc import Sequence
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any, NoReturn
 
 if TYPE_CHECKING:
     from tiremodel.scenario import Scenario
@@ -359,8 +359,15 @@ def _cmd_library(args: argparse.Namespace) -> int:
 
 
 # -- the parser ---------------------------------------------------------------------------
+class _Parser(argparse.ArgumentParser):
+    """argparse with a usage error as one line (``error: tiremodel simulate: ...``), exit 2."""
+
+    def error(self, message: str) -> NoReturn:
+        self.exit(EXIT_BAD_INPUT, f"error: {self.prog}: {message} (see {self.prog} --help)\n")
+
+
 def _parser() -> argparse.ArgumentParser:
-    ap = argparse.ArgumentParser(prog="tiremodel", description="Tire (Friction Parameterized) on CasADi/IDAS: "
+    ap = _Parser(prog="tiremodel", description="Tire (Friction Parameterized) on CasADi/IDAS: "
                                  "scenario simulation, traction control, optimal braking, scenario tests and sweeps")
     ap.add_argument("--debug", action="store_true", help="show tracebacks")
     ap.add_argument("--version", action="version", version=f"tiremodel {_version()}")

@@ -160,3 +160,14 @@ def test_a_failed_closed_loop_writes_the_controller_summary_it_carries(tmp_path,
     line = _one_error(capsys, "r.controller.json")
     assert "written to" in line and out.exists()
     assert json.loads((tmp_path / "r.controller.json").read_text())["steps"] == 10
+
+
+@pytest.mark.parametrize(("argv", "needle"), [(["simulate"], "required: file, --out"),
+                                              (["run", "--workers", "0", "x"], "--workers: '0' must be >= 1"),
+                                              (["bogus"], "invalid choice: 'bogus'")],
+                         ids=["missing-arguments", "workers-0", "unknown-command"])
+def test_a_command_line_error_is_one_line_exit_2(capsys, argv, needle):
+    with pytest.raises(SystemExit) as exc:
+        main(argv)
+    assert exc.value.code == 2
+    _one_error(capsys, needle, "--help")
