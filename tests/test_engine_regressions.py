@@ -6,9 +6,8 @@ failure after a time limit, not a stuck suite) and is judged by
 broken on any row, the energy balance closed, x and V_x finite, and no error
 but the ones the case expects. A case that must run to its stop time also
 checks that it did; the absurd inputs of item 5 must end in a one-line
-TireModelError within a bound. Cases that fail on the engine of today are
-marked ``xfail`` one by one (strict=False), to be removed as the engine is
-fixed.
+TireModelError within a bound. Below them, the scenarios the random searches
+found, one file each in tests/data/engine/.
 """
 
 from __future__ import annotations
@@ -33,7 +32,6 @@ from scenarios.format import load_scenario, parse_scenario
 ROOT = Path(__file__).resolve().parents[1]
 TRACTION = "Tire is initially in traction"
 SIGNAL = "Physical signal friction coefficients"
-ENGINE = "issue 9: engine defect"
 
 ABSURD_LIMIT = 5.0
 """Seconds an absurd input may take to be refused [s]: a plausibility check answers at once, and the
@@ -89,16 +87,14 @@ RUNS = {
     "7 rolling backwards with stop_when": (BACKWARDS_STOP, "first step"),
     "7 braking to a stop with stop_when": (BRAKE_TO_STOP, ""),
 }
-FAILING_TODAY: set[str] = set()
 
 
-def cases(table: dict[str, Any], failing: set[str]) -> list[Any]:
-    """pytest params of ``table``, the ones in ``failing`` marked xfail (engine defects of today)."""
-    return [pytest.param(*v, id=k, marks=[pytest.mark.xfail(strict=False, reason=ENGINE)] if k in failing else [])
-            for k, v in table.items()]
+def cases(table: dict[str, Any]) -> list[Any]:
+    """pytest params of ``table``, ids its keys."""
+    return [pytest.param(*v, id=k) for k, v in table.items()]
 
 
-@pytest.mark.parametrize("data, end", cases(RUNS, FAILING_TODAY))
+@pytest.mark.parametrize("data, end", cases(RUNS))
 def test_reproduction_runs_clean(data, end):
     outcome = RUNNER.run(data)
     found = problems(data, outcome)
@@ -125,7 +121,7 @@ ABSURD = {
 }
 
 
-@pytest.mark.parametrize("data", cases({k: (v,) for k, v in ABSURD.items()}, set()))
+@pytest.mark.parametrize("data", cases({k: (v,) for k, v in ABSURD.items()}))
 def test_absurd_input_is_refused_in_bounded_time(data):
     # item 5: never hangs; a one-line TireModelError (a ScenarioError, a ParameterError or a SolverError)
     outcome = RUNNER.run(data, time_limit=ABSURD_LIMIT)
@@ -152,7 +148,6 @@ def test_a_failure_keeps_its_rows_and_says_so():
     assert res.success is False
 
 
-@pytest.mark.xfail(strict=False, reason=ENGINE)
 def test_a_failed_simulate_writes_its_rows_and_events(tmp_path, capfd):
     path = tmp_path / "extrapolation.toml"
     path.write_text(dump_toml(EXTRAPOLATION))
@@ -174,13 +169,12 @@ SHIPPED = sorted(p for p in (ROOT / "scenarios").rglob("*.toml")
                  if "controller" not in p.read_text() and "optimal_control" not in p.read_text())
 
 
-def shipped(failing: set[str]) -> list[Any]:
-    """The shipped open-loop scenario files as pytest params, the ones named in ``failing`` xfail."""
-    return [pytest.param(p, id=p.name, marks=[pytest.mark.xfail(strict=False, reason=ENGINE)]
-                         if p.name in failing else []) for p in SHIPPED]
+def shipped() -> list[Any]:
+    """The shipped open-loop scenario files as pytest params, ids their names."""
+    return [pytest.param(p, id=p.name) for p in SHIPPED]
 
 
-@pytest.mark.parametrize("path", shipped(set()))
+@pytest.mark.parametrize("path", shipped())
 def test_shipped_open_loop_scenario_runs_clean(path):
     data = load_scenario(path).data
     outcome = RUNNER.run(data)
@@ -188,7 +182,7 @@ def test_shipped_open_loop_scenario_runs_clean(path):
     assert not found, report(data, found)
 
 
-@pytest.mark.parametrize("path", shipped(set()))
+@pytest.mark.parametrize("path", shipped())
 def test_shipped_scenario_gives_no_idas_error(path):
     # IDAS's own messages, which the command line hides: "tout too far back" and the like
     outcome = RUNNER.run(load_scenario(path).data, how="raw")
