@@ -17,7 +17,7 @@ __all__ = ["build_simulator", "simulate", "quiet_casadi"]
 
 @contextlib.contextmanager
 def quiet_casadi() -> Iterator[None]:
-    """Silence CasADi's C++ warnings on stderr ("Event support is experimental")."""
+    """Silence file descriptor 2 (CasADi and its solvers print there): for benchmarks that replay IPOPT."""
     try:
         fd = os.dup(2)
     except OSError:  # pragma: no cover - no stderr
@@ -56,6 +56,5 @@ def simulate(scn: Scenario, *, controller: Controller | None = None,
         With the partial result attached as ``partial_result`` where there is one.
     """
     sim = build_simulator(scn)
-    with quiet_casadi():
-        return sim.run(scn.initial, scn.inputs, scn.stop_time, scn.output_step,
-                       controller=controller, sample_time=sample_time)
+    return sim.run(scn.initial, scn.inputs, scn.stop_time, scn.output_step,
+                   controller=controller, sample_time=sample_time)
