@@ -211,8 +211,9 @@ GUARDS: tuple[GuardSpec, ...] = (
     GuardSpec("distance_behind", None, None,
               lambda q, s: (q["x"] - q["x_prev"]) / s.distance,
               Transition.INPUT_STEP, "profile breakpoint", needs="distance"),
+    # N under the threshold; or a piece that starts disengaged (N has just crossed it, nudged below)
     GuardSpec("unload", frozenset({TireMode.TRACTION}), None,
-              lambda q, s: (q["N"] - q["F_vertical_threshold"]) / s.force,
+              lambda q, s: ca.if_else(q["engaged"], (q["N"] - q["F_vertical_threshold"]) / s.force, -1.0),
               Transition.BREAK_AWAY, "normal force below threshold"),
     GuardSpec("breakaway", frozenset({TireMode.TRACTION}), None, _grip,
               Transition.BREAK_AWAY, "breakaway", "locks only at (1 - FORCE_HYSTERESIS) F_s"),

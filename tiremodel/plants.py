@@ -267,7 +267,8 @@ class _PlantBuilder:
         # crosses F_vertical_threshold, so within a piece this is the gate of N itself, and IDAS, which
         # steps past the piece's end, never meets the jump of N_eff inside its step
         thr = self.tire.params.F_vertical_threshold
-        N_fric = ca.if_else(s["start_N"] >= thr, ca.fmax(N, thr), 0.0)
+        engaged = s["start_N"] >= thr
+        N_fric = ca.if_else(engaged, ca.fmax(N, thr), 0.0)
         n_eff = self.tire.normal_effective(N_fric)
         F_rr = self.tire.rolling_resistance(V, N)
         resist = self._resistances(s)
@@ -295,7 +296,7 @@ class _PlantBuilder:
         eq = dict(s)
         eq.update(
             F_s=F_s, F_k=F_k, mu_s=mu_s, mu_k=mu_k, corrected=corrected, N_eff=n_eff, F_rr=F_rr,
-            resist=resist, F_req=F_req, F_x=F_x, F_c=F_c, T_ax=T_ax, T_free=T_free, S_table=S_table,
+            resist=resist, F_req=F_req, F_x=F_x, F_c=F_c, T_ax=T_ax, T_free=T_free, S_table=S_table, engaged=engaged,
             traction=traction, sigma=sigma, locked=locked,
         )
         self._kinematics(eq)
@@ -380,7 +381,8 @@ class _PlantBuilder:
             "table_margin": self.tire.table_margin(cl["S_table"]) / width, "V_x": cl["V_x"], "Omega": cl["Omega"],
             "v_kin": cl["v_kin"], "dv_s": cl["dv_s"], "a_x": cl["d_V_x"], "x": cl["x"],
             "x_next": cl["x_next"], "x_prev": cl["x_prev"], "side": cl["sigma"], "brake_dir": _sign(cl["brake"]),
-            "F_vertical_threshold": ca.SX(p.F_vertical_threshold), "mode": cl["tire_mode"], "brake": cl["brake"],
+            "F_vertical_threshold": ca.SX(p.F_vertical_threshold), "engaged": cl["engaged"],
+            "mode": cl["tire_mode"], "brake": cl["brake"],
         }
         info = ca.Function("mode_info", [t, X, U], list(info_vals.values()), ["t", "X", "U"], list(info_vals))
 
