@@ -31,8 +31,8 @@ def test_an_idas_failure_names_the_time_and_keeps_the_rows_before(monkeypatch):
     inputs = {"T": Profile((0.0, 0.05), (0.0, 100.0)), "N": Profile.constant(N)}
     real = sim.stepper
 
-    def failing(n: int):
-        F = real(n)
+    def failing(n: int, calc_ic: bool = False):
+        F = real(n, calc_ic)
 
         def call(x0, z0, p, u):
             if u[0] == 100.0:  # the segment after the torque's step at 0.05 s
@@ -46,5 +46,6 @@ def test_an_idas_failure_names_the_time_and_keeps_the_rows_before(monkeypatch):
     partial = err.value.partial_result
     assert partial is not None and partial.t[-1] == pytest.approx(0.05)  # every row computed: up to the failing segment
     assert partial.success is False and "IDA_CONV_FAIL" in partial.message
-    # the stretch was retried step by step, then the step in halves, each failure counted
-    assert partial.stats["failed_calls"] == 1 + MAX_RETRY_DEPTH
+    # each attempt without and with IDACalcIC; the stretch retried step by step, then the step in halves,
+    # each failure counted
+    assert partial.stats["failed_calls"] == 2 * (1 + MAX_RETRY_DEPTH)

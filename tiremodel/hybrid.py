@@ -199,7 +199,7 @@ class HybridSimulator:
         self.machine = ModeMachine(model, params, self.options.guard_tol)
         self.nx = len(model.state_names)
         self.nu = model.n_inputs
-        self._integrators: dict[int, ca.Function] = {}
+        self._integrators: dict[tuple[int, bool], ca.Function] = {}
         # every output and the stored energy stacked in one matrix, evaluated on all rows at once; the
         # algebraic states of a row are its closed form (F_x and T of the mode), exact where IDAS's z is
         # only as good as its last Newton iteration
@@ -214,28 +214,37 @@ class HybridSimulator:
         self._channel = {ch: k for k, ch in enumerate(model.channels)}
         self._buffered: dict[tuple[Any, ...], BufferedFunction] = {}
 
-    def integrator(self, n: int) -> ca.Function:
-        """The IDAS integrator over ``n`` equal steps (built on first use, then reused)."""
-        F = self._integrators.get(n)
+    def integrator(self, n: int, calc_ic: bool = False) -> ca.Function:
+        """The IDAS integrator over ``n`` equal steps (built on first use, then reused).
+
+        ``calc_ic``: IDAS computes consistent initial derivatives (IDACalcIC)
+        first; without it (the default) IDAS starts from the given z (the
+        mode's closed form, consistent) and zero derivatives, with a first step
+        of 1e-7 of a step.
+        """
+        F = self._integrators.get((n, calc_ic))
         if F is None:
             opts: dict[str, Any] = {
                 "reltol": self.options.reltol,
                 "abstolv": list(np.concatenate([self.model.abstol, [1e-9, 1e-9]]) * self.options.abstol_scale),
                 "max_num_steps": self.options.max_steps,
-                "calc_ic": True,
+                "calc_ic": calc_ic,
                 # z (F_x, T) follows x algebraically: its error is the Newton solve's, not the error test's
                 "suppress_algebraic": True,
             }
-            F = ca.integrator(f"tire_idas_{n}", "idas", self._dae, 0.0, [float(k) for k in range(1, n + 1)], opts)
-            self._integrators[n] = F
+            if not calc_ic:  # from z0 and zero derivatives: a first step small enough to pass the error test
+                opts["step0"] = 1e-7
+            name = f"tire_idas_{n}" + ("" if calc_ic else "_given_ic")
+            F = ca.integrator(name, "idas", self._dae, 0.0, [float(k) for k in range(1, n + 1)], opts)
+            self._integrators[(n, calc_ic)] = F
         return F
 
-    def stepper(self, n: int) -> Callable[..., list[np.ndarray]]:
+    def stepper(self, n: int, calc_ic: bool = False) -> Callable[..., list[np.ndarray]]:
         """The integrator over ``n`` steps as a buffered call: (x0, z0, p, u tiled, ...) -> [xf, zf, ...]."""
-        key = ("idas", n)
+        key = ("idas", n, calc_ic)
         f = self._buffered.get(key)
         if f is None:
-            f = self._buffered[key] = BufferedFunction(self.integrator(n))
+            f = self._buffered[key] = BufferedFunction(self.integrator(n, calc_ic))
         return f
 
     def _guard_min(self, n: int, X: np.ndarray) -> BufferedFunction:
@@ -670,24 +679,30 @@ class HybridSimulator:
               location: bool = False, depth: int = 0) -> tuple[np.ndarray, np.ndarray]:
         """One IDAS call over ``n`` steps of length ``h`` from segment time ``pos``: X and Z after each.
 
-        A failed call of several steps is redone step by step, and a failed
-        single step in halves, at most ``MAX_RETRY_DEPTH`` deep; every failed
+        Each attempt is made without IDACalcIC and, when that fails, with it
+        (IDACalcIC's line search fails where a road's friction rises over a
+        millimetre, and prints that it did). A failed call of several steps is redone
+        step by step, and a failed single step in halves, at most
+        ``MAX_RETRY_DEPTH`` deep; every failed
         attempt is counted in the run's statistics, and the last is reported.
         """
+        built = len(self._integrators)
         try:
-            built = len(self._integrators)
-            F = self.stepper(n)
+            for calc_ic in (False, True):
+                try:
+                    out = self.stepper(n, calc_ic)(X, Z, (pos, h), np.tile(U, n))
+                    run.stats["location_calls" if location else "integrator_calls"] += 1
+                    return out[0].copy(), out[1].copy()
+                except RuntimeError as exc:
+                    run.stats["failed_calls"] += 1
+                    error = exc
+        finally:
             run.stats["integrators_built"] += len(self._integrators) - built
-            out = F(X, Z, (pos, h), np.tile(U, n))
-            run.stats["location_calls" if location else "integrator_calls"] += 1
-            return out[0].copy(), out[1].copy()
-        except RuntimeError as exc:
-            run.stats["failed_calls"] += 1
-            if depth >= MAX_RETRY_DEPTH:
-                t_fail = run.log.t_segment + pos
-                lines = [ln.strip() for ln in str(exc).strip().splitlines() if ln.strip()]
-                msg = lines[-1] if lines else "IDAS failed"
-                raise SolverError(f"t = {t_fail:.6g} s: IDAS failed: {msg}", t_fail, msg) from None
+        if depth >= MAX_RETRY_DEPTH:
+            t_fail = run.log.t_segment + pos
+            lines = [ln.strip() for ln in str(error).strip().splitlines() if ln.strip()]
+            msg = lines[-1] if lines else "IDAS failed"
+            raise SolverError(f"t = {t_fail:.6g} s: IDAS failed: {msg}", t_fail, msg) from None
         parts, length = (n, h) if n > 1 else (2, h / 2)
         xs, zs = np.zeros((self.nx, parts)), np.zeros((2, parts))
         for j in range(parts):
