@@ -28,6 +28,8 @@ from guarded_run import RUNNER, problems, report
 from scenario_data import dump_toml, merged
 from scenarios.cli import main
 from scenarios.format import load_scenario, parse_scenario
+from tiremodel.errors import SolverError
+from tiremodel.runner import simulate
 
 ROOT = Path(__file__).resolve().parents[1]
 TRACTION = "Tire is initially in traction"
@@ -196,7 +198,6 @@ def test_shipped_scenario_gives_no_idas_error(path):
 # clean, or end in the error named here.
 ENGINE_CASES = sorted((ROOT / "tests" / "data" / "engine").glob("*.toml"))
 EXPECTED_ERROR = {
-    "compliant_unloading_zeno.toml": "SolverError",  # endless stick/slip chatter: refused, in bounded time
     "extrapolation-partial-says-success.toml": "ExtrapolationError",
     "rig-traction-start-error-names-initial.toml": "InconsistentStateError",
 }
@@ -208,5 +209,14 @@ def test_found_case_runs_clean(path):
     outcome = RUNNER.run(data)
     found = problems(data, outcome, required=EXPECTED_ERROR.get(path.name, ""))
     assert not found, f"{path.name}: {path.read_text().splitlines()[0]}\n" + report(data, found)
-    if path.name == "compliant_unloading_zeno.toml":
-        assert "Zeno" in outcome.message and "\n" not in outcome.message
+
+
+def test_endless_chatter_is_a_solver_error_in_bounded_time(monkeypatch):
+    # with the lock hysteresis of an earlier engine (1e-6 of F_s) a compliant tire unloading at the friction
+    # limit chatters between stick and slip every few nanoseconds, for ever: refused, naming Zeno, at once
+    monkeypatch.setattr("tiremodel.modes.FORCE_HYSTERESIS", 1e-6)
+    scn = parse_scenario(tomllib.loads((ROOT / "tests/data/engine/compliant_unloading_chatters.toml").read_text()),
+                         "chatter.toml")
+    with pytest.raises(SolverError, match=r"^t = 0\.108\d* s: 1000 guard crossings within .* \(Zeno\)") as err:
+        simulate(scn)
+    assert err.value.partial_result is not None and err.value.partial_result.success is False

@@ -49,8 +49,12 @@ __all__ = [
 BAND_HYSTERESIS = 1e-3
 """The band is left at (1 + this) * v_traction_threshold and entered at v_traction_threshold."""
 
-FORCE_HYSTERESIS = 1e-6
-"""A slipping tire locks once |F_req| <= (1 - this) * F_s; it breaks away at |F_req| > F_s."""
+FORCE_HYSTERESIS = 1e-3
+"""A slipping tire locks once |F_req| <= (1 - this) * F_s; it breaks away at |F_req| > F_s.
+
+0.1 % of F_s: a compliant tire unloading at the friction limit sticks and slips
+across this gap (a few thousand times in a 0.1 s unloading); at 1e-6 it did so
+every few nanoseconds, for ever."""
 
 
 class TireMode(enum.IntEnum):
