@@ -14,6 +14,7 @@ fixed.
 from __future__ import annotations
 
 import csv
+import sys
 from pathlib import Path
 from typing import Any
 
@@ -23,6 +24,11 @@ from guarded_run import RUNNER, problems, report
 from scenario_data import dump_toml, merged
 from tiremodel.cli import main
 from tiremodel.scenario import load_scenario, parse_scenario
+
+if sys.version_info >= (3, 11):
+    import tomllib
+else:  # pragma: no cover
+    import tomli as tomllib
 
 ROOT = Path(__file__).resolve().parents[1]
 TRACTION = "Tire is initially in traction"
@@ -80,12 +86,21 @@ RUNS = {
     "3 held mu_k step over distance while slipping": (HELD_OVER_DISTANCE, "stop time"),
     "3 200 held mu_k steps over distance": (MANY_HELD_STEPS, "stop time"),
     "4 compliance and tread inertia under the MPC": (MPC_INERTIA, "stop time"),
+    # found by the random scenarios: a slipping start at 20 m/s, braking slip, 1000 N*m
+    "4 compliance and tread inertia open loop": (merged(BASE, tire={"enable_compliance": True, "enable_inertia": True,
+                                                                    "C_longitudinal": 3000.0, "tire_radius": None,
+                                                                    "initial_traction_state": None},
+                                                        initial={"speed": 20.0, "wheel_speed": 50.0},
+                                                        input={"torque": 1000.0},
+                                                        simulation={"stop_time": 0.06, "output_step": 0.01}),
+                                                 "stop time"),
     "7 rolling backwards with stop_when": (BACKWARDS_STOP, "first step"),
     "7 braking to a stop with stop_when": (BRAKE_TO_STOP, ""),
 }
 FAILING_TODAY = {
     "1 missed slip reversal", "2 gradual lift-off", "3 held mu_k step over distance while slipping",
     "3 200 held mu_k steps over distance", "4 compliance and tread inertia under the MPC",
+    "4 compliance and tread inertia open loop",
     "7 rolling backwards with stop_when",
 }
 
@@ -96,9 +111,9 @@ def cases(table: dict[str, Any], failing: set[str]) -> list[Any]:
             for k, v in table.items()]
 
 
-@pytest.mark.parametrize("data, end", cases(RUNS, FAILING_TODAY))
-def test_reproduction_runs_clean(data, end):
-    outcome = RUNNER.run(data)
+def run_clean(data: dict[str, Any], end: str, time_limit: float | None = None) -> None:
+    """Run ``data``; fail with its TOML unless it is clean and ends where ``end`` says (see RUNS)."""
+    outcome = RUNNER.run(data) if time_limit is None else RUNNER.run(data, time_limit=time_limit)
     found = problems(data, outcome)
     res = outcome.result
     scn = parse_scenario(data, "<regression>")
@@ -108,6 +123,11 @@ def test_reproduction_runs_clean(data, end):
     assert not found, report(data, found)
 
 
+@pytest.mark.parametrize("data, end", cases(RUNS, FAILING_TODAY))
+def test_reproduction_runs_clean(data, end):
+    run_clean(data, end)
+
+
 @pytest.mark.xfail(strict=False, reason=ENGINE)
 def test_the_slip_reversal_fires_where_v_s_crosses_zero():
     # item 1 (and 7: the reversal never fired in any test): v_s crosses 0 near t = 3.074 s
@@ -115,6 +135,156 @@ def test_the_slip_reversal_fires_where_v_s_crosses_zero():
     assert outcome.result is not None, outcome.message
     reversals = [e.t for e in outcome.result.mode_changes if e.reason == "slip reversal"]
     assert reversals and 3.07 < reversals[0] < 3.075, reversals
+
+
+# Defects the random scenarios found beyond the issue's list, minimised (/work/team/random-failures/ has
+# them as files with notes): each must run to its stop time clean. All fail on the engine of today.
+RANDOM_FINDS = {
+    "touch-down ramp at rest": """
+        [tire]
+        initial_traction_state = "Tire is initially slipping"
+        [vehicle]
+        mass = 400.0
+        wheel_inertia = 0.8
+        normal_force = { t = [0.15, 0.16], value = [5.0, 4000.0], interpolation = "linear" }
+        [simulation]
+        stop_time = 0.2
+        output_step = 0.01""",
+    "missed reversal after the brake releases": """
+        [tire]
+        initial_traction_state = "Tire is initially slipping"
+        [vehicle]
+        mass = 600.0
+        wheel_inertia = 2.0
+        [initial]
+        speed = 20.0
+        [input]
+        torque = { t = [0.273, 0.338, 1.2545], value = [-2000.0, 2400.0, 2000.0], interpolation = "linear" }
+        [simulation]
+        stop_time = 0.4
+        output_step = 0.01""",
+    "missed reversal in the first step, signed table": """
+        [tire]
+        initial_traction_state = "Tire is initially slipping"
+        friction_model = "Table lookup kinetic friction coefficient"
+        slip_vector = [-70.0, 49.0, 70.0]
+        kinetic_friction_coefficient_vector = [0.15, 0.17, 0.18]
+        [vehicle]
+        mass = 400.0
+        wheel_inertia = 1.0
+        [initial]
+        speed = 0.5
+        wheel_speed = 1.5
+        [input]
+        torque = 2000.0
+        [simulation]
+        stop_time = 0.055
+        output_step = 0.005""",
+    "locked wheel under a brake at the start": """
+        [tire]
+        initial_traction_state = "Tire is initially slipping"
+        [vehicle]
+        mass = 200.0
+        wheel_inertia = 0.9
+        [initial]
+        speed = 0.5
+        wheel_speed = 0.0
+        [input]
+        torque = -400.0
+        [simulation]
+        stop_time = 0.055
+        output_step = 0.005""",
+    "compliance, traction launch above mu_s*N": """
+        [tire]
+        tire_radius = 0.3
+        initial_traction_state = "Tire is initially in traction"
+        enable_compliance = true
+        [vehicle]
+        mass = 400.0
+        wheel_inertia = 0.8
+        [input]
+        torque = 1000.0
+        [simulation]
+        stop_time = 1.0
+        output_step = 0.01""",
+    "rolling backwards under a brake, compliance and inertia": """
+        [tire]
+        tire_radius = 0.3
+        initial_traction_state = "Tire is initially in traction"
+        static_friction_coefficient = 0.3
+        kinetic_friction_coefficient = 0.2
+        enable_compliance = true
+        k_longitudinal = 100000.0
+        enable_inertia = true
+        I_tire = 0.05
+        [vehicle]
+        mass = 600.0
+        wheel_inertia = 1.0
+        [initial]
+        speed = -1.0
+        [input]
+        torque = -1000.0
+        [simulation]
+        stop_time = 0.8
+        output_step = 0.01""",
+    "held mu_s step over distance while spinning": """
+        [tire]
+        initial_traction_state = "Tire is initially slipping"
+        friction_model = "Physical signal friction coefficients"
+        [vehicle]
+        mass = 400.0
+        wheel_inertia = 2.0
+        [initial]
+        speed = 30.0
+        [input]
+        torque = 3000.0
+        mu_static = { x = [0.075, 5.625], value = [1.0, 0.2], interpolation = "previous" }
+        mu_kinetic = 0.6
+        [simulation]
+        stop_time = 0.2
+        output_step = 0.005""",
+    "unloaded compliant wheel braked (runs for minutes)": """
+        [tire]
+        kinetic_friction_coefficient = 0.2
+        enable_compliance = true
+        [vehicle]
+        mass = 200.0
+        wheel_inertia = 1.0
+        normal_force = { t = [0.009, 0.009], value = [6000.0, 0.0], interpolation = "previous" }
+        [initial]
+        speed = 30.0
+        wheel_speed = 130.0
+        [input]
+        torque = -3000.0
+        [simulation]
+        stop_time = 0.9
+        output_step = 0.005""",
+    "test rig, light tread ring thrown through v_s = 0": """
+        [tire]
+        tire_radius = 0.25
+        enable_compliance = true
+        k_longitudinal = 100000.0
+        C_longitudinal = 300.0
+        enable_inertia = true
+        I_tire = 0.05
+        [rig]
+        speed = 18.0
+        wheel_speed = 85.0
+        normal_force = 4000.0
+        [simulation]
+        stop_time = 0.055
+        output_step = 0.005""",
+}
+
+FIND_LIMIT = 10.0
+"""Seconds a minimised random find may take [s]: each runs in well under a second when right (the
+unloaded compliant wheel takes minutes today, so it costs this long until fixed)."""
+
+
+@pytest.mark.xfail(strict=False, reason=ENGINE)
+@pytest.mark.parametrize("text", RANDOM_FINDS.values(), ids=RANDOM_FINDS.keys())
+def test_random_find_runs_clean(text):
+    run_clean(tomllib.loads("\n".join(line.strip() for line in text.splitlines())), "stop time", FIND_LIMIT)
 
 
 ABSURD = {

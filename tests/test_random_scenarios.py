@@ -34,6 +34,7 @@ from hypothesis import HealthCheck, Phase, given, settings
 from hypothesis import strategies as st
 
 from guarded_run import RUNNER, problems, report
+from tiremodel.scenario import parse_scenario
 
 GRAVITY = 9.80665
 TRACTION = "Tire is initially in traction"
@@ -124,12 +125,10 @@ def friction(draw: Any, model: str, absolute: bool, stop: float) -> tuple[dict[s
 
 
 @st.composite
-def scenarios(draw: Any, model: str) -> dict[str, Any]:
-    """A quarter-car scenario of friction ``model`` with every other option drawn."""
-    stop = draw(grid(0.3, 1.5, 0.1))
-    radius = draw(grid(0.25, 0.35, 0.01))
+def tire_section(draw: Any, model: str, stop: float) -> tuple[dict[str, Any], dict[str, Any]]:
+    """A [tire] section of friction ``model`` with every other option drawn, and the [input] keys it needs."""
     absolute = draw(st.booleans())
-    tire: dict[str, Any] = {"tire_radius": radius,
+    tire: dict[str, Any] = {"tire_radius": draw(grid(0.25, 0.35, 0.01)),
                             "slip_friction_parameterization": "Absolute" if absolute else "Relative",
                             "initial_traction_state": draw(st.sampled_from([TRACTION, SLIPPING]))}
     fr, inputs = draw(friction(model, absolute, stop))
@@ -152,7 +151,20 @@ def scenarios(draw: Any, model: str) -> dict[str, Any]:
         tire["v_traction_threshold"] = draw(st.sampled_from([0.002, 0.05]))
     if draw(st.integers(0, 3)) == 0:
         tire["F_vertical_threshold"] = draw(st.sampled_from([1.0, 200.0]))
+    return tire, inputs
 
+
+def simulation(draw: Any, stop: float) -> dict[str, Any]:
+    """A [simulation] section: ``stop`` at 5 or 10 ms."""
+    return {"stop_time": stop, "output_step": draw(st.sampled_from([0.005, 0.01]))}
+
+
+@st.composite
+def scenarios(draw: Any, model: str) -> dict[str, Any]:
+    """A quarter-car scenario of friction ``model`` with every other option drawn."""
+    stop = draw(grid(0.3, 1.5, 0.1))
+    tire, inputs = draw(tire_section(model, stop))
+    radius = tire["tire_radius"]
     mass = draw(grid(200.0, 600.0, 50.0))
     vehicle: dict[str, Any] = {"mass": mass, "wheel_inertia": draw(grid(0.5, 2.0, 0.1))}
     if draw(st.booleans()):
@@ -173,44 +185,75 @@ def scenarios(draw: Any, model: str) -> dict[str, Any]:
             tire["w_start"] = float(f"{speed / radius:.6g}")
 
     data = {"name": f"random {model}", "tire": tire, "vehicle": vehicle, "initial": initial,
-            "input": {"torque": draw(torque(stop)), **inputs},
-            "simulation": {"stop_time": stop, "output_step": draw(st.sampled_from([0.005, 0.01]))}}
+            "input": {"torque": draw(torque(stop)), **inputs}, "simulation": simulation(draw, stop)}
     if draw(st.booleans()):
         data["simulation"]["stop_when"] = "stopped"
     return data
+
+
+@st.composite
+def rig_scenarios(draw: Any) -> dict[str, Any]:
+    """A test-rig scenario: V_x and Omega prescribed over time (sweeps through zero slip and zero speed)."""
+    stop = draw(grid(0.3, 1.5, 0.1))
+    tire, inputs = draw(tire_section(draw(st.sampled_from([FIXED, TABLE, SIGNAL])), stop))
+    rig = {"speed": profile(draw, "t", stop, grid(-5.0, 30.0, 0.5), interpolation="linear"),
+           "wheel_speed": profile(draw, "t", stop, grid(-20.0, 120.0, 1.0), interpolation="linear"),
+           "normal_force": draw(normal_force(stop, 4000.0))}
+    if rig["normal_force"] == "auto":
+        rig["normal_force"] = 4000.0
+    return {"name": "random rig", "tire": tire, "rig": rig, "input": inputs, "simulation": simulation(draw, stop)}
+
+
+def initial_slip(data: dict[str, Any]) -> float:
+    """|v_s| at t = 0 [m/s] of a traction start (0 for a slipping start).
+
+    The tread's slip velocity: r*Omega_t - V_x with tread inertia (Omega_t =
+    w_start when set), r*Omega - V_x otherwise (u = 0 at t = 0); on the rig
+    from the prescribed V_x and Omega just after t = 0.
+    """
+    tire = data["tire"]
+    if tire.get("initial_traction_state") != TRACTION:
+        return 0.0
+    scn = parse_scenario(data, "<random>")
+    if scn.is_rig:
+        v, omega = scn.inputs["V_x"].segment(0.0)[0], scn.inputs["Omega"].segment(0.0)[0]
+    else:
+        v = scn.initial.speed
+        omega = scn.initial.wheel_speed if scn.initial.wheel_speed is not None else v / scn.tire.tire_radius
+    if scn.tire.enable_inertia and scn.tire.w_start is not None:
+        omega = scn.tire.w_start
+    return abs(scn.tire.tire_radius * omega - v)
 
 
 def allowed_errors(data: dict[str, Any]) -> frozenset[str]:
     """The errors that are a legitimate end of ``data``.
 
     ExtrapolationError under Error extrapolation; InconsistentStateError for a
-    traction start whose wheel or tread speed is given (it may not roll with
-    the road) or whose load needs more than the static limit at t = 0.
+    traction start whose slip velocity exceeds v_traction_threshold (round-off
+    at the threshold itself may go either way).
     """
-    tire = data["tire"]
     out = set()
-    if tire.get("friction_extrapolation_type") == "Error":
+    if data["tire"].get("friction_extrapolation_type") == "Error":
         out.add("ExtrapolationError")
-    if tire["initial_traction_state"] == TRACTION:
+    if initial_slip(data) > traction_tolerance(data) * (1 - 1e-9):
         out.add("InconsistentStateError")
     return frozenset(out)
 
 
 def required_error(data: dict[str, Any]) -> str:
-    """InconsistentStateError when a traction start's slip velocity exceeds twice the tolerance.
+    """InconsistentStateError when a quarter car's traction start slips by more than twice the tolerance.
 
-    The slip velocity at t = 0 is the tread's: r*Omega_t - V_x with tread
-    inertia (Omega_t = w_start when set), r*Omega - V_x otherwise (u = 0).
+    (On the rig, which can only slip, the engine raises it with tread inertia and
+    runs on without; tire-model.md does not single the rig out, so either is allowed.)
     """
-    tire, initial = data["tire"], data["initial"]
-    if tire["initial_traction_state"] != TRACTION:
+    if "rig" in data:
         return ""
-    r, v = tire["tire_radius"], initial["speed"]
-    omega = initial.get("wheel_speed", v / r)
-    if tire.get("enable_inertia"):
-        omega = tire.get("w_start", omega)
-    v_tol = tire.get("v_traction_threshold", 0.01)
-    return "InconsistentStateError" if abs(r * omega - v) > 2 * v_tol else ""
+    return "InconsistentStateError" if initial_slip(data) > 2 * traction_tolerance(data) else ""
+
+
+def traction_tolerance(data: dict[str, Any]) -> float:
+    """The scenario's v_traction_threshold [m/s]."""
+    return float(data["tire"].get("v_traction_threshold", 0.01))
 
 
 def check(data: dict[str, Any]) -> None:
@@ -239,4 +282,11 @@ def test_random_table_friction(data):
 @settings(max_examples=100, **SETTINGS)
 @given(scenarios(SIGNAL))
 def test_random_signal_friction(data):
+    check(data)
+
+
+@ENGINE
+@settings(max_examples=40, **SETTINGS)
+@given(rig_scenarios())
+def test_random_test_rig(data):
     check(data)
