@@ -97,12 +97,7 @@ RUNS = {
     "7 rolling backwards with stop_when": (BACKWARDS_STOP, "first step"),
     "7 braking to a stop with stop_when": (BRAKE_TO_STOP, ""),
 }
-FAILING_TODAY = {
-    "1 missed slip reversal", "2 gradual lift-off", "3 held mu_k step over distance while slipping",
-    "3 200 held mu_k steps over distance", "4 compliance and tread inertia under the MPC",
-    "4 compliance and tread inertia open loop",
-    "7 rolling backwards with stop_when",
-}
+FAILING_TODAY: set[str] = set()
 
 
 def cases(table: dict[str, Any], failing: set[str]) -> list[Any]:
@@ -128,7 +123,6 @@ def test_reproduction_runs_clean(data, end):
     run_clean(data, end)
 
 
-@pytest.mark.xfail(strict=False, reason=ENGINE)
 def test_the_slip_reversal_fires_where_v_s_crosses_zero():
     # item 1 (and 7: the reversal never fired in any test): v_s crosses 0 near t = 3.074 s
     outcome = RUNNER.run(REVERSAL)
@@ -138,7 +132,7 @@ def test_the_slip_reversal_fires_where_v_s_crosses_zero():
 
 
 # Defects the random scenarios found beyond the issue's list, minimised (/work/team/random-failures/ has
-# them as files with notes): each must run to its stop time clean. All fail on the engine of today.
+# them as files with notes): each must run to its stop time clean.
 RANDOM_FINDS = {
     "touch-down ramp at rest": """
         [tire]
@@ -274,15 +268,36 @@ RANDOM_FINDS = {
         [simulation]
         stop_time = 0.055
         output_step = 0.005""",
+    "test rig, light tread ring and friction profiles over distance (hangs)": """
+        [tire]
+        tire_radius = 0.34
+        initial_traction_state = "Tire is initially slipping"
+        friction_model = "Physical signal friction coefficients"
+        enable_compliance = true
+        k_longitudinal = 100000.0
+        C_longitudinal = 3000.0
+        enable_inertia = true
+        I_tire = 0.05
+        v_traction_threshold = 0.05
+        [rig]
+        speed = { t = [0.084, 0.357, 0.651], value = [22.5, 25.0, 20.5], interpolation = "linear" }
+        wheel_speed = { t = [0.413, 0.595, 0.7, 1.015], value = [98.0, 80.0, 25.0, 40.0], interpolation = "linear" }
+        normal_force = { t = [0.0, 1.33, 1.43, 1.43, 1.53], value = [4000.0, 4000.0, 5.0, 5.0, 4000.0] }
+        [input]
+        mu_static = { x = [7.125, 8.85, 9.0], value = [1.05, 0.3, 0.75] }
+        mu_kinetic = { x = [3.075, 5.475, 8.925, 14.325], value = [0.85, 0.85, 0.4, 0.1] }
+        [simulation]
+        stop_time = 1.4
+        output_step = 0.005""",
 }
+FINDS_FAILING = {"test rig, light tread ring and friction profiles over distance (hangs)"}
 
 FIND_LIMIT = 10.0
-"""Seconds a minimised random find may take [s]: each runs in well under a second when right (the
-unloaded compliant wheel takes minutes today, so it costs this long until fixed)."""
+"""Seconds a minimised random find may take [s]: each runs in well under a second when right (one that
+hangs costs this long until it is fixed)."""
 
 
-@pytest.mark.xfail(strict=False, reason=ENGINE)
-@pytest.mark.parametrize("text", RANDOM_FINDS.values(), ids=RANDOM_FINDS.keys())
+@pytest.mark.parametrize("text", cases({k: (v,) for k, v in RANDOM_FINDS.items()}, FINDS_FAILING))
 def test_random_find_runs_clean(text):
     run_clean(tomllib.loads("\n".join(line.strip() for line in text.splitlines())), "stop time", FIND_LIMIT)
 
@@ -294,7 +309,7 @@ ABSURD = {
 }
 
 
-@pytest.mark.parametrize("data", cases({k: (v,) for k, v in ABSURD.items()}, set(ABSURD)))
+@pytest.mark.parametrize("data", cases({k: (v,) for k, v in ABSURD.items()}, set()))
 def test_absurd_input_is_refused_in_bounded_time(data):
     # item 5: never hangs; a one-line TireModelError (a ScenarioError, a ParameterError or a SolverError)
     outcome = RUNNER.run(data, time_limit=ABSURD_LIMIT)
@@ -311,7 +326,6 @@ EXTRAPOLATION = merged(BASE, tire={"friction_model": "Table lookup kinetic frict
                        initial={"speed": "20 m/s"}, input={"torque": {"t": [0, 0.3], "value": [0, -3000]}})
 
 
-@pytest.mark.xfail(strict=False, reason=ENGINE)
 def test_a_failure_keeps_its_rows_and_says_so():
     outcome = RUNNER.run(EXTRAPOLATION)
     assert outcome.error == "ExtrapolationError", outcome.message
@@ -350,7 +364,7 @@ def shipped(failing: set[str]) -> list[Any]:
                          if p.name in failing else []) for p in SHIPPED]
 
 
-@pytest.mark.parametrize("path", shipped({"rig_slip_sweep_table.toml"}))
+@pytest.mark.parametrize("path", shipped(set()))
 def test_shipped_open_loop_scenario_runs_clean(path):
     data = load_scenario(path).data
     outcome = RUNNER.run(data)
@@ -358,8 +372,7 @@ def test_shipped_open_loop_scenario_runs_clean(path):
     assert not found, report(data, found)
 
 
-@pytest.mark.parametrize("path", shipped({"abs_dry_none.toml", "abs_snow_none.toml", "abs_wet_none.toml",
-                                          "launch_snow_none.toml", "wet_table_none.toml"}))
+@pytest.mark.parametrize("path", shipped(set()))
 def test_shipped_scenario_gives_no_idas_error(path):
     # IDAS's own messages, which the command line hides: "tout too far back" and the like
     outcome = RUNNER.run(load_scenario(path).data, how="raw")

@@ -1,7 +1,7 @@
 """Random scenarios through the command line's path, judged by the physics (issue 9, property-based).
 
-Hypothesis generates scenario mappings covering every option of the block and
-the quarter car: slip parameterization, the three friction models (fixed; the
+Hypothesis generates scenario mappings covering every option of the block, the
+quarter car and the test rig: slip parameterization, the three friction models (fixed; the
 table with both interpolations and all three extrapolations; physical-signal
 coefficients as constants or profiles over time or distance, linear or held),
 compliance and tread inertia (with and without ``w_start``), both rolling
@@ -11,7 +11,8 @@ with steps and ramps, normal forces with lift-off ramps and steps through
 ``F_vertical_threshold``, and ``stop_when = "stopped"``.
 
 Each one is parsed by :func:`tiremodel.scenario.parse_scenario` and run by
-:func:`tiremodel.runner.simulate` in a guarded worker (tests/guarded_run.py),
+:func:`tiremodel.cli.run_scenario` (what ``tiremodel simulate`` runs) in a guarded
+worker (tests/guarded_run.py),
 and must either succeed or end in an error the scenario allows
 (``ExtrapolationError`` under Error extrapolation, ``InconsistentStateError``
 for a traction start given inconsistent speeds); its rows, partial ones
@@ -19,10 +20,11 @@ included, must break no invariant of :mod:`tiremodel.invariants`, its energy
 balance must close and x and V_x stay finite. A failure prints the scenario
 as TOML for ``tiremodel simulate``.
 
-The examples are derandomized (the same on every machine and every run) and
-not shrunk, so a failing engine costs one failing example, not a search; the
-runs are short (0.3 to 1.5 s at 5 or 10 ms) to keep the three tests near a
-minute of CPU together.
+The examples are derandomized and not shrunk, so a failing engine costs one
+failing example, not a search. The runs are short (0.3 to 1.5 s at 5 or 10 ms):
+3 x 100 quarter-car scenarios and 40 on the test rig take about 15 s of CPU
+together on this machine, with the worker's (measured with the engine of
+main at 273e4b4). A hang fails after RANDOM_LIMIT.
 """
 
 from __future__ import annotations
@@ -256,36 +258,36 @@ def traction_tolerance(data: dict[str, Any]) -> float:
     return float(data["tire"].get("v_traction_threshold", 0.01))
 
 
+RANDOM_LIMIT = 15.0
+"""Seconds one random scenario may take before it counts as a hang [s]: the slowest take about a
+second on a loaded machine. Hypothesis replays a failing example once, so a hang costs twice this."""
+
+
 def check(data: dict[str, Any]) -> None:
-    found = problems(data, RUNNER.run(data), allowed_errors(data), required_error(data))
+    found = problems(data, RUNNER.run(data, time_limit=RANDOM_LIMIT), allowed_errors(data), required_error(data))
     assert not found, report(data, found)
 
 
-ENGINE = pytest.mark.xfail(strict=False, reason="issue 9: engine defects")
-
-
-@ENGINE
 @settings(max_examples=100, **SETTINGS)
 @given(scenarios(FIXED))
 def test_random_fixed_friction(data):
     check(data)
 
 
-@ENGINE
 @settings(max_examples=100, **SETTINGS)
 @given(scenarios(TABLE))
 def test_random_table_friction(data):
     check(data)
 
 
-@ENGINE
 @settings(max_examples=100, **SETTINGS)
 @given(scenarios(SIGNAL))
 def test_random_signal_friction(data):
     check(data)
 
 
-@ENGINE
+@pytest.mark.xfail(strict=False, reason="issue 9: a rig tread ring with inertia chatters at v_s = 0 and can hang "
+                                        "(test_engine_regressions, random finds)")
 @settings(max_examples=40, **SETTINGS)
 @given(rig_scenarios())
 def test_random_test_rig(data):
