@@ -1,8 +1,8 @@
 """Scenario runs for the property and regression tests: in a worker process with a time limit, then judged.
 
 A scenario mapping is parsed by the project's own loader
-(:func:`tiremodel.scenario.parse_scenario`) and run by
-:func:`tiremodel.cli.run_scenario`, what ``tiremodel simulate`` runs (open
+(:func:`scenarios.format.parse_scenario`) and run by
+:func:`scenarios.dispatch.run_scenario`, what ``tiremodel simulate`` runs (open
 loop through :func:`tiremodel.runner.simulate`, or with the scenario's
 controller), in one long-lived worker process. A run that has not answered within
 :data:`TIME_LIMIT` is a hang: the worker is killed (a run stuck in IDAS's C

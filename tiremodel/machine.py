@@ -355,7 +355,9 @@ class ModeMachine:
                 raise InconsistentStateError(
                     f"tire.initial_traction_state = \"{p.initial_traction_state.value}\" but the initial slip velocity "
                     f"r*Omega - V_x = {v_s:.6g} m/s exceeds v_traction_threshold = {v_tol:.6g} m/s; "
-                    f"set initial.wheel_speed = \"auto\" or start slipping"
+                    + ("set initial.wheel_speed = \"auto\" or start slipping" if self.model.has_brake else
+                       "prescribe rig.speed and rig.wheel_speed that roll together at t = 0 (r*Omega = V_x), "
+                       "or start slipping")
                 )
             X[self.i_mode] = TireMode.TRACTION
             X = self.state_after(self._lock_reset, X)
