@@ -6,8 +6,8 @@ Usage (from the repository root)::
     python benchmarks/mpc_solve_times.py                 # the shipped scenarios
     python benchmarks/mpc_solve_times.py FILE.toml ...   # others
 
-For every scenario (scenarios/traction/launch_snow_mpc.toml,
-scenarios/traction/onto_ice_mpc.toml and, when present,
+For every scenario (scenarios/traction/launch_snow_mpc_high.toml,
+scenarios/traction/onto_ice_mpc_high.toml and, when present,
 scenarios/braking/*abs*mpc*.toml) it
 
 1. runs the closed loop exactly as ``tiremodel simulate`` does
@@ -51,7 +51,7 @@ from tiremodel.scenario import load_scenario, parse_scenario  # noqa: E402
 
 
 def default_files() -> list[Path]:
-    files = [ROOT / "scenarios/traction/launch_snow_mpc.toml", ROOT / "scenarios/traction/onto_ice_mpc.toml"]
+    files = [ROOT / "scenarios/traction/launch_snow_mpc_high.toml", ROOT / "scenarios/traction/onto_ice_mpc_high.toml"]
     files += [Path(f) for f in sorted(glob.glob(str(ROOT / "scenarios/braking/*abs*mpc*.toml")))]
     return [f for f in files if f.exists()]
 

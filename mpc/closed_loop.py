@@ -10,23 +10,26 @@ controller's summary (``RESULT.controller.json``).
 from __future__ import annotations
 
 from collections.abc import Callable, Mapping
+from dataclasses import replace
 from typing import Any
 
 import numpy as np
 
 from tiremodel import Tire
-from tiremodel.errors import ParameterError, ScenarioError
-from tiremodel.profiles import Basis
+from tiremodel.errors import ParameterError, ScenarioError, TireModelError
+from tiremodel.options import FrictionModel
 from tiremodel.results import SimulationResult
 from tiremodel.runner import build_simulator, quiet_casadi
 from tiremodel.scenario import Scenario, read_section
 from tiremodel.units import Kind
 
-from .linear import OperatingPoint, PISlipController, design_pi, linearize
-from .smooth import SmoothingWidths, SmoothQuarterCar
+from .baseline import CycleConfig, SlipCycleController
+from .estimator import Belief, EstimatorConfig, FrictionEstimator, SlipObserver
+from .measurement import ROAD_KEYS, Road, Sensors, parse_measurement, parse_road
+from .smooth import SmoothingWidths
 from .traction import MPCConfig, TractionMPC
 
-__all__ = ["CONTROLLER_KEYS", "build_controller", "simulate_closed_loop", "summarize"]
+__all__ = ["CONTROLLER_KEYS", "ClosedLoop", "build_controller", "simulate_closed_loop", "summarize"]
 
 CONTROLLER_KEYS: dict[str, dict[str, Kind | type]] = {
     "mpc": {
@@ -34,62 +37,118 @@ CONTROLLER_KEYS: dict[str, dict[str, Kind | type]] = {
         "weight_rate": Kind.DIMENSIONLESS, "weight_slip": Kind.DIMENSIONLESS,
         "traction_margin": Kind.DIMENSIONLESS, "torque_rate_limit": Kind.TORQUE_RATE,
         "smoothing_rise": Kind.VELOCITY, "smoothing_decay": Kind.VELOCITY, "qp_solver": str, "iterations": int,
-        "max_solve_time": Kind.TIME,
+        "max_solve_time": Kind.TIME, **ROAD_KEYS,
     },
     "pi": {
-        "type": str, "sample_time": Kind.TIME, "crossover": Kind.FREQUENCY, "target_slip": Kind.VELOCITY,
-        "smoothing_rise": Kind.VELOCITY, "smoothing_decay": Kind.VELOCITY,
+        "type": str, "sample_time": Kind.TIME, "dump_fraction": Kind.DIMENSIONLESS,
+        "reapply_fraction": Kind.DIMENSIONLESS, "reapply_rate": Kind.FREQUENCY, "ramp_doubling": Kind.TIME,
+        **ROAD_KEYS,
     },
 }
 """The keys each controller type takes in ``[controller]``, with the kind of their values."""
 
 
-def build_controller(scn: Scenario) -> tuple[Callable[..., float], float, str]:
-    """The scenario's controller, its sample time [s] and a line describing its design.
+class ClosedLoop:
+    """The controller hook of the hybrid simulator: sensors -> observer -> belief -> controller.
+
+    Each sample: the :class:`~mpc.measurement.Sensors` build the measurement
+    (the one place that reads the plant and the scenario's inputs), the
+    :class:`~mpc.estimator.SlipObserver` turns it into a hub speed and a slip
+    state, the :class:`~mpc.estimator.FrictionEstimator` (``road =
+    "estimated"``) updates the belief, and the controller is called with the
+    observed state, the demand, the normal force it may assume (m*g, or the
+    true N for the oracle) and ``M = (mu_s, mu_k)`` (the belief, or the truth).
+    The belief's ``ask`` is the force ratio the road is to carry; a controller
+    that keeps ``headroom`` (the MPC's traction margin) below its ``mu_s`` is
+    handed ``ask / headroom``, so that it asks the road for ``ask`` itself.
+
+    Attributes
+    ----------
+    beliefs : list of (t, Belief)
+        The belief at every sample (estimated road only).
+    """
+
+    def __init__(self, law: Callable[..., float], sensors: Sensors, observer: SlipObserver,
+                 estimator: FrictionEstimator | None, headroom: float = 1.0) -> None:
+        self.law = law
+        self.sensors = sensors
+        self.observer = observer
+        self.estimator = estimator
+        self.headroom = headroom
+        self.beliefs: list[tuple[float, Belief]] = []
+        self._torque = 0.0
+
+    def __call__(self, t: float, plant: Mapping[str, float]) -> float:
+        meas = self.sensors.measure(t, plant)
+        state = self.observer.update(meas, self._torque)
+        if self.estimator is not None:
+            belief = self.estimator.update(t, state, self._torque)
+            self.beliefs.append((t, belief))
+            N, M = self.observer.N0, (belief.ask / self.headroom, belief.mu_k)
+        else:
+            assert meas.N is not None and meas.mu_s is not None and meas.mu_k is not None
+            N, M = meas.N, (meas.mu_s, meas.mu_k)
+        self._torque = float(self.law(t, V_x=state.V_x, Omega=state.Omega, demand=meas.demand, N=N, M=M,
+                                      slipping=state.slipping))
+        return self._torque
+
+    def belief_columns(self, t: np.ndarray) -> dict[str, np.ndarray]:
+        """``mu_s_est``, ``mu_k_est`` at the rows ``t``: the belief of the last sample at or before each."""
+        times = np.array([b[0] for b in self.beliefs])
+        idx = np.clip(np.searchsorted(times, np.asarray(t) + 1e-9, side="right") - 1, 0, len(times) - 1)
+        return {"mu_s_est": np.array([b[1].mu_s for b in self.beliefs])[idx],
+                "mu_k_est": np.array([b[1].mu_k for b in self.beliefs])[idx]}
+
+
+def build_controller(scn: Scenario) -> tuple[ClosedLoop, Any, float, str]:
+    """The scenario's closed loop, its controller, its sample time [s] and a line describing its design.
 
     Raises
     ------
     ScenarioError
-        A key of ``[controller]`` is unknown or has the wrong unit or rule.
+        A key of ``[controller]`` or ``[measurement]`` is unknown or has the wrong unit or rule.
     """
     ctype = scn.controller_type
     if scn.vehicle is None:
         raise ScenarioError("controller.type: a controller needs the quarter car, not the test rig", scn.file)
     cfg = read_section(scn.controller, "controller", CONTROLLER_KEYS[ctype], scn.file, f" for type = \"{ctype}\"")
-    tire = Tire(scn.tire)
+    road, prior = parse_road(cfg, scn.file)
+    spec = parse_measurement(scn.measurement, scn.file)
+    plant_tire = Tire(scn.tire)
+    # the estimating controller's model has the belief for its friction: a physical-signal tire
+    own = plant_tire if road is Road.KNOWN else Tire(replace(scn.tire, friction_model=FrictionModel.SIGNAL))
     sample_time = cfg.get("sample_time", 0.01)
     try:
-        widths = SmoothingWidths.for_tire(scn.tire, cfg.get("smoothing_rise"), cfg.get("smoothing_decay"))
+        observer = SlipObserver(own, scn.vehicle, spec, sample_time)
+        estimator = None if road is Road.KNOWN else FrictionEstimator(
+            observer, EstimatorConfig(prior, probe_interval=cfg.get("probe_interval", 0.5)))
         if ctype == "mpc":
+            widths = SmoothingWidths.for_tire(scn.tire, cfg.get("smoothing_rise"), cfg.get("smoothing_decay"))
             config = MPCConfig(
                 horizon=cfg.get("horizon", 20), sample_time=sample_time,
                 weight_tracking=cfg.get("weight_tracking", 1.0), weight_rate=cfg.get("weight_rate", 0.01),
                 weight_slip=cfg.get("weight_slip", 1.0), traction_margin=cfg.get("traction_margin", 0.99),
                 torque_rate_limit=cfg.get("torque_rate_limit"), widths=widths,
-                qp_solver=cfg.get("qp_solver", "qrqp"), iterations=cfg.get("iterations", 1),
+                qp_solver=cfg.get("qp_solver", "qrqp"), iterations=cfg.get("iterations", 3),
                 max_solve_time=cfg.get("max_solve_time"),
             )
-            ctl = TractionMPC(tire, scn.vehicle, config)
-            return ctl, sample_time, f"MPC: horizon {config.horizon}, sample {sample_time * 1e3:g} ms, " \
-                                     f"traction margin {config.traction_margin:g}, QP {config.qp_solver}"
-        model = SmoothQuarterCar(tire, scn.vehicle, widths)
-        N0 = float(scn.inputs["N"].value(0.0)) if scn.inputs["N"].basis is Basis.TIME else \
-            scn.vehicle.default_normal_force
-        M0 = (_value(scn, "mu_s", 0.0, 0.0), _value(scn, "mu_k", 0.0, 0.0))
-        target = cfg.get("target_slip", 0.5 * scn.tire.v_traction_threshold)
-        plant = linearize(model, OperatingPoint(max(scn.initial.speed, 1.0), widths.rise, N0, M0))
-        design = design_pi(plant, sample_time, cfg.get("crossover", 5.0))
-        return PISlipController(design, target, scn.tire.tire_radius), sample_time, design.summary()
+            ctl: Any = TractionMPC(own, scn.vehicle, config)
+            design = f"MPC: horizon {config.horizon}, sample {sample_time * 1e3:g} ms, " \
+                     f"traction margin {config.traction_margin:g}, QP {config.qp_solver}, road {road.value}"
+        else:
+            cycle = CycleConfig(cfg.get("dump_fraction", 0.5), cfg.get("reapply_fraction", 0.9),
+                                cfg.get("reapply_rate", 0.5), cfg.get("ramp_doubling", 0.1))
+            ctl = SlipCycleController(scn.tire.tire_radius, scn.vehicle.mass, sample_time, cycle)
+            design = f"slip cycle: dump to {cycle.dump_fraction:g} x r*mu_k*m*g, reapply at " \
+                     f"{cycle.reapply_fraction:g} x the breakaway torque + {cycle.reapply_rate:g}/s doubling every " \
+                     f"{cycle.ramp_doubling:g} s, road {road.value}"
     except ParameterError as exc:
         raise ScenarioError(f"controller.{exc.name}: {exc.value!r} {exc.rule}", scn.file,
                             f"controller.{exc.name}") from None
-
-
-def _value(scn: Scenario, channel: str, t: float, x: float) -> float:
-    prof = scn.inputs.get(channel)
-    if prof is None:
-        return 0.0
-    return float(prof.value(x if prof.basis is Basis.DISTANCE else t))
+    sensors = Sensors(plant_tire, scn.vehicle, scn.inputs, spec, road)
+    loop = ClosedLoop(ctl, sensors, observer, estimator,
+                      headroom=ctl.config.traction_margin if ctype == "mpc" else 1.0)
+    return loop, ctl, sample_time, design
 
 
 def summarize(ctype: str, controller: Any) -> dict[str, Any]:
@@ -113,29 +172,39 @@ def simulate_closed_loop(scn: Scenario) -> tuple[SimulationResult, dict[str, Any
     Returns
     -------
     result : SimulationResult
+        With ``road = "estimated"`` also the columns ``mu_s_est``, ``mu_k_est``.
     summary : dict or None
-        ``{"type", "steps", "failures", "solve_time_ms": {...}, "iterations": {...}, ...}``;
-        None for ``type = "none"`` (the open-loop simulation).
+        ``{"type", "steps", "failures", "solve_time_ms": {...}, "iterations": {...}, "road", ...}``
+        (and ``"belief"`` at the end for the estimated road); None for
+        ``type = "none"`` (the open-loop simulation).
     """
     if scn.controller_type == "none":
         from tiremodel.runner import simulate
 
         return simulate(scn), None
-    controller, sample_time, design = build_controller(scn)
-    demand = scn.inputs["T"]
-
-    def law(t: float, meas: Mapping[str, float]) -> float:
-        x = meas["x"]
-        return controller(
-            t, V_x=meas["V_x"], Omega=meas["Omega"], demand=float(demand.value(t)),
-            N=_value(scn, "N", t, x), M=(_value(scn, "mu_s", t, x), _value(scn, "mu_k", t, x)),
-        )
-
+    loop, controller, sample_time, design = build_controller(scn)
     sim = build_simulator(scn)
     with quiet_casadi():
-        result = sim.run(scn.initial, scn.inputs, scn.stop_time, scn.output_step, controller=law,
-                         sample_time=sample_time)
+        try:
+            result = sim.run(scn.initial, scn.inputs, scn.stop_time, scn.output_step, controller=loop,
+                             sample_time=sample_time)
+        except TireModelError as err:
+            partial = getattr(err, "partial_result", None)
+            if partial is not None and loop.estimator is not None and loop.beliefs:
+                _add_belief(partial, loop)
+            raise
     summary = summarize(scn.controller_type, controller)
     summary["design"] = design
     summary["sample_time_s"] = sample_time
+    summary["road"] = Road.KNOWN.value if loop.estimator is None else Road.ESTIMATED.value
+    if loop.estimator is not None and loop.beliefs:
+        _add_belief(result, loop)
+        last = loop.beliefs[-1][1]
+        summary["belief"] = {"mu_s_est": last.mu_s, "mu_k_est": last.mu_k, "mu_s_lower": last.lo,
+                             "mu_s_upper": last.hi, "breakaways": loop.estimator.breakaways}
     return result, summary
+
+
+def _add_belief(result: SimulationResult, loop: ClosedLoop) -> None:
+    result.signals.update(loop.belief_columns(result.t))
+    result.columns = tuple(result.columns) + ("mu_s_est", "mu_k_est")

@@ -3,15 +3,13 @@
 :func:`linearize` builds a :class:`control.StateSpace` from CasADi Jacobians
 of the same smooth model the MPC predicts with. :func:`design_pi` tunes a
 discrete PI slip controller on it with python-control and reports the loop's
-margins. :class:`PISlipController` is the baseline a traction-control
-engineer compares the MPC with: it passes the demand on and takes torque away
-in proportion to the slip beyond a target, with an integral that cannot wind up.
+margins (a linear analysis of the slip loop; the closed-loop baseline is
+:mod:`mpc.baseline`).
 """
 
 from __future__ import annotations
 
 import math
-import time
 from dataclasses import dataclass
 
 import casadi as ca
@@ -21,9 +19,8 @@ import numpy as np
 from tiremodel.errors import ParameterError
 
 from .smooth import SmoothQuarterCar
-from .traction import SolveRecord
 
-__all__ = ["OperatingPoint", "linearize", "PIDesign", "design_pi", "PISlipController"]
+__all__ = ["OperatingPoint", "linearize", "PIDesign", "design_pi"]
 
 
 @dataclass(frozen=True)
@@ -128,46 +125,3 @@ def design_pi(plant: control.StateSpace, sample_time: float, crossover_hz: float
     above = [g for g, w in zip(np.atleast_1d(gms), np.atleast_1d(wpcs)) if w > wc]
     gm = float(min(above)) if above else float("inf")
     return PIDesign(kp, kp * wz, sample_time, gm, pm, crossover_hz)
-
-
-class PISlipController:
-    """Passes the demand on, less a PI correction on the slip beyond a target.
-
-    ``T = demand - sign(demand) * clip(kp*e + ki*integral(e), 0, |demand|)``
-    with ``e = |v_s| - target``; the integral stops where the correction is
-    clipped (anti-windup).
-
-    Parameters
-    ----------
-    design : PIDesign
-    target_slip : float
-        Slip velocity [m/s] below which no torque is taken away.
-    tire_radius : float
-        r [m].
-    """
-
-    def __init__(self, design: PIDesign, target_slip: float, tire_radius: float) -> None:
-        self.design = design
-        self.target_slip = target_slip
-        self.tire_radius = tire_radius
-        self.integral = 0.0
-        self.records: list[SolveRecord] = []
-        self.failures: list[tuple[float, str, tuple[float, float]]] = []
-
-    def __call__(self, t: float, *, V_x: float, Omega: float, demand: float, N: float = 0.0,
-                 M: tuple[float, float] = (0.0, 0.0)) -> float:
-        """The axle torque [N*m] for this sample (same call as :class:`TractionMPC`)."""
-        start = time.perf_counter()
-        d = self.design
-        e = abs(self.tire_radius * Omega - V_x) - self.target_slip
-        integral = self.integral + e * d.sample_time
-        correction = d.kp * e + d.ki * integral
-        limit = abs(demand)
-        if 0.0 <= correction <= limit:
-            self.integral = integral
-        elif correction < 0.0 and e > 0.0 or correction > limit and e < 0.0:
-            self.integral = integral
-        correction = min(max(d.kp * e + d.ki * self.integral, 0.0), limit)
-        torque = demand - math.copysign(correction, demand) if demand else 0.0
-        self.records.append(SolveRecord(t, (time.perf_counter() - start) * 1e3, 0, "success", True, torque))
-        return torque

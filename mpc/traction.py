@@ -251,8 +251,25 @@ class TractionMPC:
         X = np.vstack([X[1:], X[-1:]])
         return np.concatenate([X.ravel(), np.clip(np.r_[U[1:], U[-1]], lo, hi), np.r_[E[1:], E[-1]]])
 
+    def recovery_torque(self, V_x: float, Omega: float, N: float, M: tuple[float, float]) -> float:
+        """Axle torque [N*m] that brings a slipping tire back into traction at the end of the sample.
+
+        While the tire slips the road force is ``sigma*F_k`` and the slip
+        velocity moves at ``dv_s/dt = K*(F_req(T) - sigma*F_k)``, with
+        ``F_req`` the quarter car's traction force required (affine in T) and
+        ``K = 1/m + r^2/J``. The torque that closes the slip in one sample,
+        ``v_s + dt*dv_s/dt = 0``, relocks the tire at the next sample instead
+        of part-way through it with a torque that then carries little.
+        """
+        S, v_s = (float(v) for v in self.tire.slip(V_x, Omega))
+        F = math.copysign(float(self.tire.friction_limits(S, N, list(M))[1]), v_s)
+        b = float(self.model.traction_force_required(V_x, 0.0, N))
+        a = float(self.model.traction_force_required(V_x, 1.0, N)) - b
+        K = self.tire.params.tire_radius / (self.vehicle.wheel_inertia * a)
+        return (F - v_s / (K * self.config.sample_time) - b) / a
+
     def __call__(self, t: float, *, V_x: float, Omega: float, demand: float, N: float,
-                 M: tuple[float, float] = (0.0, 0.0)) -> float:
+                 M: tuple[float, float] = (0.0, 0.0), slipping: bool = False) -> float:
         """The axle torque [N*m] to hold until the next sample.
 
         Parameters
@@ -268,6 +285,11 @@ class TractionMPC:
         M : tuple of float
             [mu_s, mu_k] as the physical-signal port reads them (ignored by the
             fixed and table friction models).
+        slipping : bool
+            The slip observer's verdict. While the tire slips beyond the
+            traction band the first move is :meth:`recovery_torque` (within
+            the bounds) and the QP plans the rest: the smooth model's implicit
+            Euler step cannot resolve a slip that closes within one sample.
         """
         cfg = self.config
         n_x = self._n[0]
@@ -280,11 +302,25 @@ class TractionMPC:
             status = "non-finite measurement"
         else:
             lo, hi = self.torque_bounds(V_x, demand, N, M)
-            try:
-                w, iterations, status = self._solve(V_x, Omega, demand, N, M, lo, hi)
-            except RuntimeError as exc:  # CasADi refuses the problem (ill-posed bounds, a NaN inside)
-                text = str(exc).strip().splitlines()
-                status = f"exception: {text[-1] if text else type(exc).__name__}"
+            first = None
+            if slipping and abs(float(self.tire.slip(V_x, Omega)[1])) > self.tire.params.v_traction_threshold:
+                T_rec = self.recovery_torque(V_x, Omega, N, M)
+                first = min(max(T_rec, lo), hi) if math.isfinite(T_rec) else None
+            if first is not None:  # the recovery move; the previous plan, shifted, stays the warm start
+                status = "recovery"
+                if self._w is not None:
+                    self._w = self._guess(np.array([V_x, Omega]), lo, hi)
+                    self._w[n_x] = first
+                    w = self._w
+                else:
+                    w = np.zeros(sum(self._n))
+                    w[n_x] = first
+            else:
+                try:
+                    w, iterations, status = self._solve(V_x, Omega, demand, N, M, lo, hi)
+                except RuntimeError as exc:  # CasADi refuses the problem (ill-posed bounds, a NaN inside)
+                    text = str(exc).strip().splitlines()
+                    status = f"exception: {text[-1] if text else type(exc).__name__}"
         elapsed = (time.perf_counter() - start) * 1e3
         if w is not None and cfg.max_solve_time is not None and elapsed > cfg.max_solve_time * 1e3:
             w, status = None, f"slow: {elapsed:.3g} ms > max_solve_time"

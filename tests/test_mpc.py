@@ -632,7 +632,8 @@ MARGIN = 0.97  # set in [controller], so the tests also see that the scenario's 
 
 
 def _launch(ctype: str, stop: str = "1 s", **changes) -> dict:
-    d = _scenario_data("launch_snow_mpc")
+    """The launch on snow; the MPC as the oracle (road = "known"): these tests check its bounds."""
+    d = _scenario_data("launch_snow_mpc_known")
     d["simulation"]["stop_time"] = stop
     d.pop("expect", None)
     if ctype == "none":
@@ -640,7 +641,7 @@ def _launch(ctype: str, stop: str = "1 s", **changes) -> dict:
     else:
         d["controller"] = {"type": ctype, "sample_time": "10 ms"}
         if ctype == "mpc":
-            d["controller"]["traction_margin"] = MARGIN
+            d["controller"].update(traction_margin=MARGIN, road="known")
     for sec, vals in changes.items():
         d[sec].update(vals)
     return d
@@ -726,8 +727,8 @@ def test_torque_within_demand(ctype, direction):
         np.testing.assert_allclose(res.T[late], dem[late], rtol=0.02)
 
 
-def test_onto_ice_mpc_regains_traction_within_0_3_s():
-    d = _scenario_data("onto_ice_mpc")
+def test_onto_ice_estimating_mpc_regains_traction_within_0_2_s():
+    d = _scenario_data("onto_ice_mpc_high")
     x_drop = 5.0  # the shipped ramp at 50 m, moved to 5 m to keep the run short
     for key in ("mu_static", "mu_kinetic"):
         d["input"][key]["x"] = [0, x_drop, x_drop + 0.001]
@@ -739,11 +740,19 @@ def test_onto_ice_mpc_regains_traction_within_0_3_s():
     before = res.t < t_drop - 0.01
     assert np.all(res.mode[before] == 0)
     assert np.any(res.mode != 0)  # the friction drop does break the tire away
-    regained = res.t >= t_drop + 0.3
-    assert np.all(res.mode[regained] == 0)
+    # traction regained within 0.2 s of the ice, and kept but for the probes
+    back = [e.t for e in res.mode_changes if e.t > t_drop and e.to_mode == 0]
+    assert back and back[0] <= t_drop + 0.2
+    later = res.t >= t_drop + 0.2
+    assert np.mean(res.mode[later] == 0) >= 0.8  # a probe every 0.5 s costs its slip
     ice = res.t > t_drop + 0.01
     assert np.all(res.mu_s[ice] == pytest.approx(0.1))
     assert np.all(res.T >= -1e-6) and np.all(res.T <= 300.0 + 1e-6)
+    # the belief follows the road down: within 0.03 / 0.02 of the ice once it has held there
+    settled = res.t >= t_drop + 0.2
+    assert np.all(np.abs(res.mu_s_est[settled] - 0.1) <= 0.03)
+    assert np.all(np.abs(res.mu_k_est[settled] - 0.08) <= 0.02)
+    assert summary["road"] == "estimated" and summary["belief"]["mu_k_est"] == pytest.approx(0.08, abs=0.02)
 
 
 SUMMARY_KEYS = {"type", "steps", "failures", "solve_time_ms", "iterations"}
@@ -776,14 +785,14 @@ def test_simulate_closed_loop_accepts_type_none(section):
 
 
 def _write_launch(tmp_path: Path, variant: str, stop: str = "0.3 s") -> Path:
-    text = (TRACTION_DIR / f"launch_snow_{variant}.toml").read_text()
+    text = (TRACTION_DIR / f"launch_snow_{variant}.toml").read_text()  # mpc_high: the estimating MPC
     assert 'stop_time = "3 s"' in text
     path = tmp_path / f"launch_{variant}.toml"
     path.write_text(text.replace('stop_time = "3 s"', f'stop_time = "{stop}"'))
     return path
 
 
-@pytest.mark.parametrize("variant", ["mpc", "pi"])
+@pytest.mark.parametrize("variant", ["mpc_high", "mpc_known", "pi"])
 def test_cli_writes_controller_json_beside_the_csv(tmp_path, capsys, variant):
     scn = _write_launch(tmp_path, variant)
     out = tmp_path / "out" / "run.v2.csv"
@@ -792,10 +801,16 @@ def test_cli_writes_controller_json_beside_the_csv(tmp_path, capsys, variant):
     summary_file = tmp_path / "out" / "run.v2.controller.json"
     assert out.exists() and summary_file.exists()
     s = json.loads(summary_file.read_text())
-    assert SUMMARY_KEYS <= set(s) and s["type"] == variant and s["steps"] == 30
+    ctype = variant.split("_")[0]
+    assert SUMMARY_KEYS <= set(s) and s["type"] == ctype and s["steps"] == 30
     assert {"median", "p99", "max"} <= set(s["solve_time_ms"]) and {"median", "max"} <= set(s["iterations"])
     printed = capsys.readouterr().out
-    assert f"controller {variant}: 30 steps" in printed
+    assert f"controller {ctype}: 30 steps" in printed
+    header = out.read_text().splitlines()[0].split(",")
+    known = variant.endswith("known")
+    assert s["road"] == ("known" if known else "estimated")
+    assert ("mu_s_est" in header and "mu_k_est" in header) != known
+    assert ("belief" in s) != known
 
 
 def test_cli_without_controller_writes_no_controller_json(tmp_path):

@@ -40,6 +40,7 @@ SECTIONS: dict[str, tuple[str, ...] | None] = {
     "input": ("torque", "mu_static", "mu_kinetic"),
     "simulation": ("stop_time", "output_step", "stop_when", "reltol"),
     "controller": None,  # checked by the controller that reads it
+    "measurement": None,  # checked by the controller's sensors (mpc.measurement)
     "optimal_control": None,  # checked by the optimal control problem that reads it
     "expect": None,  # checked by tiremodel.expect
 }
@@ -70,6 +71,8 @@ class Scenario:
         Relative tolerance of IDAS.
     controller : dict
         The raw ``[controller]`` section (empty: open loop).
+    measurement : dict
+        The raw ``[measurement]`` section (control.md; read by the controller's sensors).
     optimal_control : dict
         The raw ``[optimal_control]`` section (empty when absent).
     expect : dict
@@ -89,6 +92,7 @@ class Scenario:
     stop_when_stopped: bool = False
     reltol: float = 1e-9
     controller: dict[str, Any] = field(default_factory=dict)
+    measurement: dict[str, Any] = field(default_factory=dict)
     optimal_control: dict[str, Any] = field(default_factory=dict)
     expect: dict[str, Any] = field(default_factory=dict)
     data: dict[str, Any] = field(default_factory=dict)
@@ -142,7 +146,7 @@ def with_override(data: Mapping[str, Any], key: str, value: Any, file: str = "")
                             file, key)
     section, name = parts
     if section not in SECTIONS or SECTIONS[section] is None and section not in ("tire", "optimal_control",
-                                                                               "controller"):
+                                                                               "controller", "measurement"):
         raise ScenarioError(f"grid key {key!r}: unknown section {section!r}", file, key)
     out.setdefault(section, {})
     if not isinstance(out[section], dict):
@@ -396,12 +400,15 @@ def parse_scenario(data: Mapping[str, Any], file: str = "<scenario>") -> Scenari
         raise rd.fail("controller.type", f"{controller.get('type')!r} must be \"mpc\", \"pi\" or \"none\"")
     if ctype != "none" and has_rig:
         raise rd.fail("controller.type", "a controller needs the quarter car, not the test rig")
+    measurement = rd.section("measurement")
+    if measurement and ctype == "none":
+        notes.append(f"{file}: [measurement] is ignored: there is no controller to read the sensors")
     expect = rd.section("expect")
     optimal_control = rd.section("optimal_control")
 
     return Scenario(
         file=file, name=name, tire=tire, vehicle=vehicle, initial=initial, inputs=inputs,
         stop_time=stop_time, output_step=output_step, stop_when_stopped=stop_when == "stopped", reltol=reltol,
-        controller=dict(controller), optimal_control=dict(optimal_control), expect=dict(expect),
+        controller=dict(controller), measurement=dict(measurement), optimal_control=dict(optimal_control), expect=dict(expect),
         data=copy.deepcopy(dict(data)), warnings=tuple(notes),
     )
