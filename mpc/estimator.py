@@ -258,6 +258,7 @@ class FrictionEstimator:
         self._rolling = 0  # samples in traction since the last slip
         self._asked = 0.0
         self._stale = True
+        self._probing = False
         self.breakaways = 0
 
     def update(self, t: float, state: ObservedState, torque: float) -> Belief:
@@ -287,7 +288,7 @@ class FrictionEstimator:
             self.lo = max(self.lo, min(self.mu_k, self.hi))
         elif not self._was_slipping:  # a whole sample in traction: the force asked was carried
             at_limit = asked >= 0.95 * self._ask
-            if at_limit and self._ask > self.lo * (1 + 0.5 * cfg.probe_step) and self.lo > 0:
+            if at_limit and self._probing and self._ask > self.lo * (1 + 0.5 * cfg.probe_step):
                 self._step = min(2 * self._step, 1.0)  # a probe held: the next one asks twice as much more
             self.lo = max(self.lo, asked)
         self._was_slipping = slipping
@@ -295,10 +296,12 @@ class FrictionEstimator:
         stale = t - self._t_fail >= cfg.probe_interval
         if self.lo >= self.hi:
             self.hi = self.lo
+        self._probing = False
         if self.lo <= 0.0:  # nothing carried yet: use the prior (or the last breakaway)
             ask = self.hi
         elif stale and at_limit:  # probe above what the tire carried
             ask = min(self.lo * (1 + self._step), cfg.max_mu)
+            self._probing = True
         elif stale:
             ask = max(self._ask, self.lo)
         elif self.hi - self.lo > cfg.resolution * self.hi:  # a wide bracket: bisect

@@ -1,0 +1,188 @@
+"""What a controller sees (control.md): [controller].road, [measurement], the sensors, the observer, the belief."""
+
+from __future__ import annotations
+
+import tomllib
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from mpc.closed_loop import simulate_closed_loop
+from mpc.estimator import EstimatorConfig, FrictionEstimator, ObservedState, SlipObserver
+from mpc.measurement import BeliefPrior, MeasurementSpec, Road, Sensors, parse_measurement
+from tiremodel import Tire
+from tiremodel.cli import main
+from tiremodel.errors import ParameterError, ScenarioError
+from tiremodel.runner import simulate
+from tiremodel.scenario import parse_scenario
+
+from test_cli import dump_toml
+
+ROOT = Path(__file__).resolve().parent.parent / "scenarios"
+NOISE = {"wheel_speed_noise": "0.02 rad/s", "vehicle_speed_noise": "0.05 m/s", "acceleration_noise": "0.05 m/s^2"}
+
+
+def _data(name: str, stop: str = "0.4 s") -> dict:
+    with open(ROOT / name, "rb") as fh:
+        d = tomllib.load(fh)
+    d["simulation"]["stop_time"] = stop
+    d.pop("expect", None)
+    return d
+
+
+BAD = [
+    ("controller", "road", "guess", "controller.road"),
+    ("controller", "road", 1, "controller.road"),
+    ("controller", "initial_mu_static", 0.5, "controller.initial_mu_static"),  # below the kinetic 0.7
+    ("controller", "initial_mu_kinetic", -0.1, "controller.initial_mu_kinetic"),
+    ("controller", "initial_mu_static", "fast", "controller.initial_mu_static"),
+    ("controller", "probe_interval", "0 s", "controller.probe_interval"),
+    ("controller", "probe_interval", "3 m", "controller.probe_interval"),
+    ("controller", "road_model", "x", "controller.road_model"),
+    ("measurement", "wheel_speed_noise", "-0.1 rad/s", "measurement.wheel_speed_noise"),
+    ("measurement", "vehicle_speed_noise", "1 rad/s", "measurement.vehicle_speed_noise"),
+    ("measurement", "acceleration_noise", "nan", "measurement.acceleration_noise"),
+    ("measurement", "seed", 1.5, "measurement.seed"),
+    ("measurement", "seed", "7", "measurement.seed"),
+    ("measurement", "seed", True, "measurement.seed"),
+    ("measurement", "seed", -1, "measurement.seed"),
+    ("measurement", "noise", 0.1, "measurement.noise"),
+]
+
+
+@pytest.mark.parametrize("ctype", ["mpc_high", "pi"])
+@pytest.mark.parametrize("section, key, value, named", BAD, ids=[f"{b[0]}.{b[1]}={b[2]!r}" for b in BAD])
+def test_bad_controller_and_measurement_values_are_one_line_errors_exit_2(tmp_path, capsys, ctype, section, key,
+                                                                          value, named):
+    d = _data(f"traction/launch_snow_{ctype}.toml")
+    d.setdefault(section, {})[key] = value
+    path = tmp_path / "bad.toml"
+    path.write_text(dump_toml(d))
+    out = tmp_path / "r.csv"
+    assert main(["simulate", str(path), "--out", str(out)]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and str(path) in err[0] and named in err[0], err
+    assert "Traceback" not in err[0]
+
+
+def test_measurement_spec_rules():
+    assert not MeasurementSpec().noisy and MeasurementSpec(acceleration_noise=0.1).noisy
+    with pytest.raises(ParameterError):
+        MeasurementSpec(wheel_speed_noise=-1.0)
+    with pytest.raises(ScenarioError, match="measurement.seed"):
+        parse_measurement({"seed": 2.0}, "f.toml")
+    assert parse_measurement({"wheel_speed_noise": "1 rpm"}, "f").wheel_speed_noise == pytest.approx(2 * np.pi / 60)
+    assert Road.parse(" Known ") is Road.KNOWN
+    with pytest.raises(ParameterError):
+        BeliefPrior(0.5, 0.6)
+
+
+def test_measurement_without_a_controller_is_ignored_with_a_warning():
+    d = _data("traction/launch_snow_none.toml")
+    plain = simulate(parse_scenario(d, "test"))
+    d["measurement"] = dict(NOISE, seed=3)
+    scn = parse_scenario(d, "test")
+    assert any("[measurement] is ignored" in w for w in scn.warnings)
+    np.testing.assert_array_equal(simulate(scn).V_x, plain.V_x)
+
+
+def _noisy_run(seed: int):
+    d = _data("braking/abs_dry_mpc_low.toml", "0.6 s")
+    d["simulation"].pop("stop_when")
+    d["measurement"] = dict(NOISE, seed=seed)
+    return simulate_closed_loop(parse_scenario(d, "test"))[0]
+
+
+def test_noise_is_reproducible_from_the_seed():
+    a, b, c = _noisy_run(0), _noisy_run(0), _noisy_run(1)
+    for name in ("T", "V_x", "mu_s_est", "mu_k_est"):
+        np.testing.assert_array_equal(a.signals[name], b.signals[name])
+    assert not np.array_equal(a.T, c.T)
+
+
+@pytest.mark.parametrize("name", ["traction/launch_snow_none.toml", "braking/abs_dry_none.toml",
+                                  "traction/onto_ice_none.toml"])
+def test_sensed_acceleration_is_the_hubs_dV_dt(name):
+    """a_x from the quarter car's functions against a finite difference of the simulated V_x."""
+    d = _data(name, "1.0 s")
+    d["simulation"].pop("stop_when", None)
+    scn = parse_scenario(d, "test")
+    res = simulate(scn)
+    sensors = Sensors(Tire(scn.tire), scn.vehicle, scn.inputs, MeasurementSpec(), Road.ESTIMATED)
+    dVdt = np.gradient(res.V_x, res.t)
+    rows = [i for i in range(5, len(res) - 5, 7) if np.all(res.mode[i - 2:i + 3] == res.mode[i])]
+    assert len(rows) > 50
+    for i in rows:
+        plant = {"V_x": res.V_x[i], "Omega": res.Omega[i], "x": res.x[i], "tire_mode": res.mode[i],
+                 "brake": res.brake[i], "T": res.T[i]}
+        assert sensors.acceleration(res.t[i], plant) == pytest.approx(dVdt[i], abs=2e-3)
+
+
+def test_only_the_oracle_reads_the_road():
+    d = _data("traction/onto_ice_mpc_high.toml")
+    scn = parse_scenario(d, "test")
+    plant = {"V_x": 15.0, "Omega": 50.0, "x": 60.0, "tire_mode": 0.0, "brake": 1.0, "T": 300.0}
+    for road in Road:
+        meas = Sensors(Tire(scn.tire), scn.vehicle, scn.inputs, MeasurementSpec(), road).measure(0.5, plant)
+        assert meas.demand == 300.0 and meas.Omega == 50.0 and meas.V_x == 15.0
+        if road is Road.KNOWN:
+            assert (meas.mu_s, meas.mu_k) == pytest.approx((0.1, 0.08)) and meas.N > 0
+        else:
+            assert meas.mu_s is None and meas.mu_k is None and meas.N is None
+
+
+def _estimator(prior=(0.9, 0.7)) -> FrictionEstimator:
+    d = _data("traction/launch_snow_mpc_high.toml")
+    scn = parse_scenario(d, "test")
+    obs = SlipObserver(Tire(scn.tire), scn.vehicle, MeasurementSpec(), 0.01)
+    return FrictionEstimator(obs, EstimatorConfig(BeliefPrior(*prior)))
+
+
+def test_estimator_learns_mu_k_at_once_and_brackets_mu_s():
+    est = _estimator()
+    N0 = est.observer.N0
+    # rolling at 0.25 N, then a breakaway under 0.35 N on a road of mu_k = 0.2
+    for k in range(5):
+        b = est.update(0.01 * k, ObservedState(1.0, 3.0, 0.25 * N0, 0.25 * N0, False), 0.0)
+    assert b.lo == pytest.approx(0.25) and b.mu_k == 0.7  # the prior's mu_k: nothing slipped yet
+    b = est.update(0.05, ObservedState(1.0, 4.0, 0.2 * N0, 0.35 * N0, True, True), 0.0)
+    assert b.mu_k == pytest.approx(0.2) and b.hi == pytest.approx(0.35) and b.lo == pytest.approx(0.25)
+    assert b.mu_s == pytest.approx(0.3) and b.ask == pytest.approx(0.3)  # the middle of the bracket: a bisection
+    # it holds the middle: the bracket halves
+    b = est.update(0.06, ObservedState(1.0, 3.0, 0.3 * N0, 0.3 * N0, False), 0.0)
+    b = est.update(0.07, ObservedState(1.0, 3.0, 0.3 * N0, 0.3 * N0, False), 0.0)
+    assert b.lo == pytest.approx(0.3) and b.hi == pytest.approx(0.35)
+    assert est.breakaways == 1
+
+
+def test_estimator_restarts_when_the_road_gets_worse():
+    est = _estimator()
+    N0 = est.observer.N0
+    for k in range(5):
+        est.update(0.01 * k, ObservedState(1.0, 3.0, 0.6 * N0, 0.6 * N0, False), 0.0)
+    b = est.update(0.05, ObservedState(1.0, 4.0, 0.08 * N0, 0.6 * N0, True, True), 0.0)  # ice, under the same force
+    assert b.mu_k == pytest.approx(0.08) and b.lo == pytest.approx(0.08) and b.hi == pytest.approx(0.6)
+    assert b.ask < 0.6
+
+
+def test_estimator_probes_after_the_interval_and_doubles_while_the_tire_holds():
+    est = _estimator()
+    N0 = est.observer.N0
+    est.update(0.0, ObservedState(1.0, 3.0, 0.29 * N0, 0.29 * N0, False), 0.0)
+    est.update(0.01, ObservedState(1.0, 3.0, 0.29 * N0, 0.29 * N0, False), 0.0)
+    est.update(0.02, ObservedState(1.0, 4.0, 0.2 * N0, 0.295 * N0, True, True), 0.0)  # a narrow bracket
+    asks = []
+    t = 0.03
+    ask = 0.29
+    while t < 1.0:
+        b = est.update(t, ObservedState(1.0, 3.0, ask * N0, ask * N0, False), 0.0)
+        asks.append((t, b.ask))
+        ask = b.ask  # the controller asks it and the tire holds (the road got better)
+        t += 0.01
+    before = [a for tt, a in asks if tt < 0.02 + 0.5 - 1e-9]
+    assert max(before) <= 0.295  # held at the bracket until probe_interval
+    after = [a for tt, a in asks if tt > 0.6]
+    assert after[-1] > 1.0  # then asked for more, faster and faster
+    ratios = np.diff(np.log([a for tt, a in asks if tt > 0.53]))[:4]
+    assert np.all(np.diff(ratios) > 0)
