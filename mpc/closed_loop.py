@@ -129,7 +129,7 @@ def build_controller(scn: Scenario) -> tuple[ClosedLoop, Any, float, str]:
                 weight_tracking=cfg.get("weight_tracking", 1.0), weight_rate=cfg.get("weight_rate", 0.01),
                 weight_slip=cfg.get("weight_slip", 1.0), traction_margin=cfg.get("traction_margin", 0.99),
                 torque_rate_limit=cfg.get("torque_rate_limit"), widths=widths,
-                qp_solver=cfg.get("qp_solver", "qrqp"), iterations=cfg.get("iterations", 3),
+                qp_solver=cfg.get("qp_solver", "qrqp"), iterations=cfg.get("iterations", 1),
                 max_solve_time=cfg.get("max_solve_time"),
             )
             ctl: Any = TractionMPC(own, scn.vehicle, config)
