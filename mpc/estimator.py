@@ -186,6 +186,14 @@ class EstimatorConfig:
         converged. Default 0.02.
     max_mu : float
         The largest coefficient the belief may reach. Default 1.5.
+    max_static_ratio : float
+        At a breakaway the upper bound of mu_s is at most this times the
+        mu_k just learned (roads have mu_s/mu_k of 1.1 to 1.5: dry 1.29,
+        snow 1.5, ice 1.25); a road beyond it is found by the probes. Default 1.6.
+    min_braking_speed : float
+        [m/s] below this speed under a brake the belief is held: at the end
+        of a stop the brake holds the wheel and the force is no friction
+        coefficient's. Default 0.5 m/s.
     """
 
     prior: BeliefPrior = BeliefPrior()
@@ -194,6 +202,8 @@ class EstimatorConfig:
     prior_step: float = 0.25
     resolution: float = 0.02
     max_mu: float = 1.5
+    max_static_ratio: float = 1.6
+    min_braking_speed: float = 0.5
 
     def __post_init__(self) -> None:
         if not (math.isfinite(self.probe_interval) and self.probe_interval > 0):
@@ -202,6 +212,8 @@ class EstimatorConfig:
             v = getattr(self, name)
             if not (math.isfinite(v) and 0 < v < 1):
                 raise ParameterError(name, v, "must be in (0, 1)")
+        if not (math.isfinite(self.max_static_ratio) and self.max_static_ratio > 1):
+            raise ParameterError("max_static_ratio", self.max_static_ratio, "must be > 1")
         if not self.max_mu > self.prior.mu_static:
             raise ParameterError("max_mu", self.max_mu, "must be above initial_mu_static")
 
@@ -266,6 +278,8 @@ class FrictionEstimator:
         cfg = self.config
         asked = abs(state.F_required) / self.observer.N0
         at_limit = False
+        if torque < 0 and state.V_x < cfg.min_braking_speed:  # the end of a stop: the brake may hold the wheel
+            return self._belief()
         slipping = state.slipping
         asked_before, self._asked = self._asked, asked
         if slipping and not state.force_mismatch and not self._was_slipping:
@@ -285,6 +299,8 @@ class FrictionEstimator:
                 self._n_slip += 1
                 sample = abs(state.F_x) / self.observer.N0
                 self.mu_k += max(1.0 / self._n_slip, 0.2) * (sample - self.mu_k)
+                if self._n_slip == 1:  # roads hold mu_s within max_static_ratio of mu_k: bisect from there
+                    self.hi = max(min(self.hi, cfg.max_static_ratio * self.mu_k), self.lo)
             self.lo = max(self.lo, min(self.mu_k, self.hi))
         elif not self._was_slipping:  # a whole sample in traction: the force asked was carried
             at_limit = asked >= 0.95 * self._ask

@@ -147,12 +147,13 @@ def test_estimator_learns_mu_k_at_once_and_brackets_mu_s():
         b = est.update(0.01 * k, ObservedState(1.0, 3.0, 0.25 * N0, 0.25 * N0, False), 0.0)
     assert b.lo == pytest.approx(0.25) and b.mu_k == 0.7  # the prior's mu_k: nothing slipped yet
     b = est.update(0.05, ObservedState(1.0, 4.0, 0.2 * N0, 0.35 * N0, True, True), 0.0)
-    assert b.mu_k == pytest.approx(0.2) and b.hi == pytest.approx(0.35) and b.lo == pytest.approx(0.25)
-    assert b.mu_s == pytest.approx(0.3) and b.ask == pytest.approx(0.3)  # the middle of the bracket: a bisection
+    # the upper bound: what it broke away at, and at most max_static_ratio (1.6) x the mu_k just learned
+    assert b.mu_k == pytest.approx(0.2) and b.hi == pytest.approx(0.32) and b.lo == pytest.approx(0.25)
+    assert b.mu_s == pytest.approx(0.285) and b.ask == pytest.approx(0.285)  # the middle: a bisection
     # it holds the middle: the bracket halves
-    b = est.update(0.06, ObservedState(1.0, 3.0, 0.3 * N0, 0.3 * N0, False), 0.0)
-    b = est.update(0.07, ObservedState(1.0, 3.0, 0.3 * N0, 0.3 * N0, False), 0.0)
-    assert b.lo == pytest.approx(0.3) and b.hi == pytest.approx(0.35)
+    b = est.update(0.06, ObservedState(1.0, 3.0, 0.285 * N0, 0.285 * N0, False), 0.0)
+    b = est.update(0.07, ObservedState(1.0, 3.0, 0.285 * N0, 0.285 * N0, False), 0.0)
+    assert b.lo == pytest.approx(0.285) and b.hi == pytest.approx(0.32)
     assert est.breakaways == 1
 
 
@@ -162,7 +163,7 @@ def test_estimator_restarts_when_the_road_gets_worse():
     for k in range(5):
         est.update(0.01 * k, ObservedState(1.0, 3.0, 0.6 * N0, 0.6 * N0, False), 0.0)
     b = est.update(0.05, ObservedState(1.0, 4.0, 0.08 * N0, 0.6 * N0, True, True), 0.0)  # ice, under the same force
-    assert b.mu_k == pytest.approx(0.08) and b.lo == pytest.approx(0.08) and b.hi == pytest.approx(0.6)
+    assert b.mu_k == pytest.approx(0.08) and b.lo == pytest.approx(0.08) and b.hi == pytest.approx(1.6 * 0.08)
     assert b.ask < 0.6
 
 
