@@ -116,6 +116,7 @@ class SlipObserver:
         sigma_ref = math.hypot(s_v * math.sqrt(g / (2 - g)), s_a * sample_time / math.sqrt(g * (2 - g)))
         self.slip_threshold = self.v_tol + 4.0 * math.hypot(s_w, sigma_ref)
         self.force_threshold = max(0.01 * self.N0, 5.0 * self.mass * s_a)
+        self.sigma_speed = math.hypot(s_v, s_w)
         self.reset()
 
     def reset(self) -> None:
@@ -134,11 +135,11 @@ class SlipObserver:
     def update(self, meas: Measurement, torque: float) -> ObservedState:
         """The state after this sample's measurement; ``torque`` was applied over the last sample [N*m]."""
         r = self.r
-        if self.V_hat is None:
+        if self.V_hat is None:  # rolling unless the two speeds differ by more than the speed sensor's noise
             self.V_hat = self.V_ref = meas.V_x
             self._a_prev = meas.a_x
-            if abs(meas.V_x - r * meas.Omega) < self.slip_threshold:
-                self.V_hat = r * meas.Omega
+            if abs(meas.V_x - r * meas.Omega) < self.v_tol + 4.0 * self.sigma_speed:
+                self.V_hat = self.V_ref = r * meas.Omega
         # a_x at this instant is the hub's acceleration under the torque held since the last sample
         # between two samples of a_x (trapezoid: a slip that closes within the sample sits between them)
         V_ref = self.V_ref + 0.5 * self.dt * (self._a_prev + meas.a_x)
@@ -180,7 +181,7 @@ class EstimatorConfig:
         the tire holds doubles the next. Default 0.02.
     prior_step : float
         The same for the climb from a prior the tire has held (no upper bound
-        seen yet). Default 0.25.
+        seen yet). Default 0.5.
     resolution : float
         A bracket of mu_s narrower than this fraction of its upper end is
         converged. Default 0.02.
@@ -194,16 +195,20 @@ class EstimatorConfig:
         [m/s] below this speed under a brake the belief is held: at the end
         of a stop the brake holds the wheel and the force is no friction
         coefficient's. Default 0.5 m/s.
+    min_ratio : float
+        A slip under a force ratio below this teaches nothing (no torque
+        asked: a speed estimate's error, or a tire started slipping). Default 0.02.
     """
 
     prior: BeliefPrior = BeliefPrior()
     probe_interval: float = 0.5
     probe_step: float = 0.02
-    prior_step: float = 0.25
+    prior_step: float = 0.5
     resolution: float = 0.02
     max_mu: float = 1.5
     max_static_ratio: float = 1.6
     min_braking_speed: float = 0.5
+    min_ratio: float = 0.02
 
     def __post_init__(self) -> None:
         if not (math.isfinite(self.probe_interval) and self.probe_interval > 0):
@@ -285,7 +290,9 @@ class FrictionEstimator:
         if slipping and not state.force_mismatch and not self._was_slipping:
             asked = asked_before  # seen by the speeds on their second sample: it broke away under the earlier torque
         if slipping:
-            if not self._was_slipping:  # breakaway under the force asked over the last sample
+            if not self._was_slipping and asked < cfg.min_ratio:  # no force asked, nothing to learn
+                pass
+            elif not self._was_slipping:  # breakaway under the force asked over the last sample
                 self.breakaways += 1
                 self._n_slip = 0
                 # no more than it carried before (a probe asks probe_step more): the road changed
@@ -295,7 +302,8 @@ class FrictionEstimator:
                     self.hi = max(asked, 1e-3)
                 self._t_fail = t
                 self._step = cfg.probe_step
-            if state.force_mismatch:  # the force is the kinetic one only when it is not the rolling one
+            if state.force_mismatch and abs(state.F_x) > cfg.min_ratio * self.observer.N0:
+                # the force is the kinetic one only when it is not the rolling one, and above the noise
                 self._n_slip += 1
                 sample = abs(state.F_x) / self.observer.N0
                 self.mu_k += max(1.0 / self._n_slip, 0.2) * (sample - self.mu_k)

@@ -187,3 +187,14 @@ def test_estimator_probes_after_the_interval_and_doubles_while_the_tire_holds():
     assert after[-1] > 1.0  # then asked for more, faster and faster
     ratios = np.diff(np.log([a for tt, a in asks if tt > 0.53]))[:4]
     assert np.all(np.diff(ratios) > 0)
+
+
+@pytest.mark.parametrize("seed", [1, 2, 3])
+@pytest.mark.parametrize("belief", [(1.2, 1.0), (0.3, 0.2)], ids=["too_high", "too_low"])
+def test_abs_on_noisy_sensors_stops_within_7_percent_whatever_the_seed(seed, belief):
+    d = _data("braking/abs_dry_mpc_high_noise.toml", "12 s")
+    d["controller"].update(initial_mu_static=belief[0], initial_mu_kinetic=belief[1])
+    d["measurement"]["seed"] = seed
+    res = simulate_closed_loop(parse_scenario(d, "test"))[0]
+    ideal = 25.0**2 / (2 * 0.9 * 9.80665)
+    assert ideal <= res.x[-1] <= 1.07 * ideal
