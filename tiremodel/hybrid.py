@@ -11,7 +11,8 @@ How a run goes (tire-model.md, sections 6 and 11):
    that an input jump crossed switches the mode at that instant.
 3. IDAS integrates the DAE without event handling over a stretch of
    detection points (the output grid, subdivided so that no two points are
-   more than ``SolverOptions.check_step`` apart). Every guard of the mode
+   more than ``SolverOptions.check_step`` apart, a twentieth of the carcass's
+   period for a compliant tire). Every guard of the mode
    table is evaluated at every point. At the first point where one is crossed,
    the crossing is bracketed between that point and the one before and
    located by regula falsi (Illinois) on IDAS's solution, integrating from the
@@ -36,6 +37,7 @@ from __future__ import annotations
 
 import math
 import time
+from collections import deque
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from typing import Any
@@ -54,6 +56,9 @@ from .profiles import Basis, Profile
 from .results import EXTRA_COLUMNS, RESULT_COLUMNS, SimulationResult
 
 __all__ = ["SolverOptions", "InitialState", "HybridSimulator", "public_mode", "PLAUSIBLE"]
+
+ZENO_COUNT, ZENO_SPAN = 1000, 1e-4
+"""A run whose last ZENO_COUNT guard crossings fall within ZENO_SPAN [s] (relative to t) chatters without end."""
 
 MAX_RETRY_DEPTH = 8
 """A failed IDAS call is retried in smaller steps down to 2**-7 of its step before it is reported."""
@@ -87,7 +92,10 @@ class SolverOptions:
         built, once, for each number of points a run asks for).
     check_step : float
         Largest distance between two detection points [s]: the guards are
-        evaluated at least this often, whatever the output step.
+        evaluated at least this often, whatever the output step; for a
+        compliant tire at most a twentieth of the carcass's natural period
+        (:attr:`PlantModel.natural_period`), so that no oscillation can take a
+        guard across zero and back between two points.
     guard_tol : float
         A guard (scaled to order one) counts as crossed below ``-guard_tol``.
     time_tol : float
@@ -101,10 +109,10 @@ class SolverOptions:
     reltol: float = 1e-9
     abstol_scale: float = 1.0
     chunk: int = 4096
-    check_step: float = 1e-3
+    check_step: float = 1e-2
     guard_tol: float = 1e-9
     time_tol: float = 1e-10
-    max_events: int = 200000
+    max_events: int = 100000
     max_steps: int = 20000
 
     def __post_init__(self) -> None:
@@ -147,8 +155,10 @@ class _Run:
     log: EventLog
     wall: float
     row: int = 0
+    recent_crossings: deque[float] = field(default_factory=lambda: deque(maxlen=ZENO_COUNT))
     stats: dict[str, int] = field(default_factory=lambda: {
-        "integrator_calls": 0, "failed_calls": 0, "crossings": 0, "location_calls": 0, "integrators_built": 0})
+        "integrator_calls": 0, "failed_calls": 0, "crossings": 0, "dips": 0, "location_calls": 0,
+        "integrators_built": 0})
 
     def store(self, X: np.ndarray, Z: np.ndarray, U: np.ndarray, tau: np.ndarray, cols: np.ndarray) -> None:
         """Append the points ``cols`` of a stretch (states as columns) as output rows."""
@@ -190,11 +200,14 @@ class HybridSimulator:
         self.nx = len(model.state_names)
         self.nu = model.n_inputs
         self._integrators: dict[int, ca.Function] = {}
-        # every output and the stored energy stacked in one matrix, evaluated on all rows at once
+        # every output and the stored energy stacked in one matrix, evaluated on all rows at once; the
+        # algebraic states of a row are its closed form (F_x and T of the mode), exact where IDAS's z is
+        # only as good as its last Newton iteration
         ts, Xs, Zs, Us = ca.SX.sym("t"), ca.SX.sym("X", self.nx), ca.SX.sym("Z", 2), ca.SX.sym("U", self.nu)
         self._output_names = list(model.outputs.name_out()) + ["E_stored"]
+        Z_rows = model.z_guess(ts, Xs, Us)
         self._stacked = ca.Function("stacked_outputs", [ts, Xs, Zs, Us],
-                                    [ca.vertcat(*model.outputs(ts, Xs, Zs, Us), model.stored_energy(Xs))])
+                                    [ca.vertcat(*model.outputs(ts, Xs, Z_rows, Us), model.stored_energy(Xs))])
         tau, P = ca.SX.sym("tau"), ca.SX.sym("P", 2)  # P: segment time at tau = 0 [s], step length [s]
         ode, alg = model.dae(P[0] + P[1] * tau, Xs, Zs, Us)
         self._dae = {"t": tau, "x": Xs, "z": Zs, "p": P, "u": Us, "ode": P[1] * ode, "alg": alg}
@@ -210,6 +223,8 @@ class HybridSimulator:
                 "abstolv": list(np.concatenate([self.model.abstol, [1e-9, 1e-9]]) * self.options.abstol_scale),
                 "max_num_steps": self.options.max_steps,
                 "calc_ic": True,
+                # z (F_x, T) follows x algebraically: its error is the Newton solve's, not the error test's
+                "suppress_algebraic": True,
             }
             F = ca.integrator(f"tire_idas_{n}", "idas", self._dae, 0.0, [float(k) for k in range(1, n + 1)], opts)
             self._integrators[n] = F
@@ -403,7 +418,9 @@ class HybridSimulator:
         i_x = self.model.index("x")
         held: float | None = 0.0 if controller is not None else None
         X = self._x0(initial, inputs)
-        log.inputs_at = lambda tau, Xs: self._inputs(inputs, log.t_segment + tau, float(Xs[i_x]), held)
+        # within a segment the pieces over time are the segment's (their time runs from its start); only the
+        # pieces over distance change, with x
+        log.inputs_at = lambda tau, Xs: self._inputs(inputs, log.t_segment, float(Xs[i_x]), held)
         i_stop = self.machine.index(Transition.STOP)
         for s, (ta, tb) in enumerate(zip(bounds[:-1], bounds[1:])):
             log.t_segment = ta
@@ -424,7 +441,7 @@ class HybridSimulator:
                 # a row at the segment's start shows the state after the input's step (right-continuous)
                 U_row = self._inputs(inputs, ta, X[i_x], held, nudge=False)
                 U_row[-2:] = U[-2:]
-                run.store(X[:, None], np.asarray(self.model.z_guess(0.0, X, U_row)), U_row, np.zeros(1),
+                run.store(X[:, None], self.machine.z(0.0, X, U_row)[:, None], U_row, np.zeros(1),
                           np.zeros(1, dtype=int))
             end = tb + 1e-12 if s == len(bounds) - 2 else tb - 1e-9
             last = int(np.searchsorted(grid, end, side="right"))
@@ -444,7 +461,8 @@ class HybridSimulator:
         if not len(ends) or abs(ends[-1] - length) > 1e-12:
             ends, flags = np.append(ends, length), np.append(flags, False)
         starts = np.concatenate([[0.0], ends[:-1]])
-        parts = np.maximum(1, np.ceil((ends - starts) / self.options.check_step - 1e-9)).astype(int)
+        step = min(self.options.check_step, self.model.natural_period / 20)
+        parts = np.maximum(1, np.ceil((ends - starts) / step - 1e-9)).astype(int)
         if (parts == 1).all():
             return ends, flags
         owner = np.repeat(np.arange(len(ends)), parts)
@@ -459,7 +477,7 @@ class HybridSimulator:
         """Integrate one segment through ``points``, handling every guard crossing on the way."""
         log, machine = run.log, self.machine
         pos = 0.0
-        Z = np.asarray(self.model.z_guess(0.0, X, U)).ravel()
+        Z = self.machine.z(0.0, X, U)
         i = 0
         while i < len(points):
             h = points[i] - pos
@@ -471,39 +489,99 @@ class HybridSimulator:
             xs, zs = self._call(run, n, X, Z, U, pos, h)
             taus = pos + h * np.arange(1, n + 1)
             taus[-1] = points[i + n - 1]
-            gmin = self._guard_min(n, X)(taus, xs, U, self._offsets(log))[0].ravel()
-            bad = np.flatnonzero(gmin < -self.options.guard_tol)
-            j = int(bad[0]) if bad.size else n
+            j, right = self._first_crossed(run, (pos, X, Z), U, taus, xs, zs, self._offsets(log))
             run.store(xs, zs, U, taus, np.flatnonzero(is_row[i:i + j]))
             if j == n:
                 X, Z, pos = xs[:, -1], zs[:, -1], points[i + n - 1]
                 i += n
                 continue
-            # a guard crossed between point j - 1 (or pos) and point j: locate it, settle, restart there
+            # a guard crossed between point j - 1 (or pos) and ``right`` (point j, or a dip before it):
+            # locate it, settle, restart there
             left = (pos, X, Z) if j == 0 else (taus[j - 1], xs[:, j - 1], zs[:, j - 1])
-            pos, X = self._locate(run, left, taus[j], xs[:, j], U, zs[:, j])
+            pos, X = self._locate(run, left, *right, U)
             i += j
             run.stats["crossings"] += 1
-            if run.stats["crossings"] > self.options.max_events:
-                t_abs = log.t_segment + pos
-                raise SolverError(f"t = {t_abs:.6g} s: more than {self.options.max_events} guard crossings in one "
-                                  f"run; the inputs make the tire chatter", t_abs, "too many events")
+            self._bound_work(run, log.t_segment + pos)
             X, U = machine.settle(log, pos, X, U)
             if log.stop is not None:
                 self._store_stop(run, U)
                 return X
-            Z = np.asarray(self.model.z_guess(pos, X, U)).ravel()
+            Z = self.machine.z(pos, X, U)
         return X
 
+    def _bound_work(self, run: _Run, t_abs: float) -> None:
+        """Refuse a run whose crossings pile up: Zeno chatter, or more than ``max_events`` in all."""
+        recent = run.recent_crossings
+        recent.append(t_abs)
+        if len(recent) == recent.maxlen and recent[-1] - recent[0] <= ZENO_SPAN * max(1.0, abs(t_abs)):
+            reasons = sorted({e.reason for e in run.log.events[-20:]})
+            raise SolverError(
+                f"t = {t_abs:.6g} s: {recent.maxlen} guard crossings within {recent[-1] - recent[0]:.3g} s: the tire "
+                f"chatters without end (Zeno) between {', '.join(reasons) or 'its modes'}; the scenario drives the "
+                f"stick/slip machine where it has no solution that moves on", t_abs, "Zeno chatter")
+        if run.stats["crossings"] > self.options.max_events:
+            raise SolverError(f"t = {t_abs:.6g} s: more than {self.options.max_events} guard crossings in one "
+                              f"run; the inputs make the tire chatter", t_abs, "too many events")
+
+    def _first_crossed(self, run: _Run, start: tuple[float, np.ndarray, np.ndarray], U: np.ndarray,
+                       taus: np.ndarray, xs: np.ndarray, zs: np.ndarray,
+                       offsets: np.ndarray) -> tuple[int, tuple[float, np.ndarray, np.ndarray]]:
+        """The first point of a stretch where a guard has crossed, and the crossed state to locate it from.
+
+        Returns ``(j, (t, X, Z))``: point j is the first at or before which a
+        guard crossed, and (t, X, Z) a state past the crossing (point j itself,
+        or the bottom of a dip between points j - 1 and j). ``j = len(taus)``
+        when nothing crossed. A dip is a guard that goes below zero and back
+        between two points: it shows on the cubic Hermite interpolant of the
+        smallest guard through its values and rates at the points, and is
+        confirmed by integrating to the interpolant's lowest point.
+        """
+        n, tol = len(taus), self.options.guard_tol
+        t0, X0, Z0 = start
+        ts = np.concatenate([[t0], taus])
+        g, rate = self._guards_at(start[1], U, ts, np.column_stack([X0, xs]), offsets)
+        crossed = np.flatnonzero(g[1:] < -tol)
+        j_cross = int(crossed[0]) if crossed.size else n
+        # the interpolant on every interval up to the first crossing, at a few interior points
+        k = np.arange(min(j_cross, n))
+        if k.size:
+            h = ts[k + 1] - ts[k]
+            s = np.linspace(0.0, 1.0, 10)[1:-1, None]
+            cubic = ((2 * s**3 - 3 * s**2 + 1) * g[k] + (s**3 - 2 * s**2 + s) * h * rate[k]
+                     + (-2 * s**3 + 3 * s**2) * g[k + 1] + (s**3 - s**2) * h * rate[k + 1])
+            for c in np.flatnonzero((cubic < -tol).any(axis=0)):
+                t_dip = ts[c] + h[c] * s[int(np.argmin(cubic[:, c])), 0]
+                Xl, Zl = (X0, Z0) if c == 0 else (xs[:, c - 1], zs[:, c - 1])
+                xd, zd = self._call(run, 1, Xl, Zl, U, ts[c], t_dip - ts[c], location=True)
+                if self._guards_at(X0, U, np.array([t_dip]), xd, offsets)[0][0] < -tol:
+                    run.stats["dips"] += 1
+                    return int(c), (float(t_dip), xd[:, 0], zd[:, 0])
+        if j_cross == n:
+            return n, (float(taus[-1]), xs[:, -1], zs[:, -1])
+        return j_cross, (float(taus[j_cross]), xs[:, j_cross], zs[:, j_cross])
+
+    def _guards_at(self, X: np.ndarray, U: np.ndarray, ts: np.ndarray, xs: np.ndarray,
+                   offsets: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The smallest guard armed in the discrete state of ``X`` and its rate, at the points (ts, xs).
+
+        Maps are built for few sizes: the last point is repeated up to the next.
+        """
+        m = len(ts)
+        size = _call_size(m, up=True)
+        pad = np.full(size - m, m - 1, dtype=int)
+        cols = np.concatenate([np.arange(m), pad])
+        g, rate = self._guard_min(size, X)(ts[cols], xs[:, cols], U, offsets)
+        return g.ravel()[:m].copy(), rate.ravel()[:m].copy()
+
     def _equal_steps(self, points: np.ndarray, i: int, pos: float, h: float) -> int:
-        """How many points from ``i`` on are ``h`` apart (up to ``chunk``): one IDAS call takes them all."""
+        """How many points from ``i`` on one IDAS call takes: ``h`` apart, up to ``chunk``, a size of ``_call_size``."""
         limit = min(self.options.chunk, len(points) - i)
         gaps = np.diff(points[i:i + limit])
         unequal = np.flatnonzero(np.abs(gaps - h) > 1e-9 * h)
-        return int(unequal[0]) + 1 if unequal.size else limit
+        return _call_size(int(unequal[0]) + 1 if unequal.size else limit)
 
     def _locate(self, run: _Run, left: tuple[float, np.ndarray, np.ndarray], t_right: float, X_right: np.ndarray,
-                U: np.ndarray, Z_right: np.ndarray) -> tuple[float, np.ndarray]:
+                Z_right: np.ndarray, U: np.ndarray) -> tuple[float, np.ndarray]:
         """The first guard crossing in (left, t_right]: its time and the state just past it.
 
         The crossing is first estimated on the cubic Hermite interpolant of the
@@ -518,7 +596,7 @@ class HybridSimulator:
         gmin, offsets = self._guard_min(1, Xa), self._offsets(run.log)
 
         def f(X: np.ndarray, tau: float) -> float:
-            return float(gmin(tau, X, U, offsets)[0][0, 0]) + tol
+            return float(gmin(tau, X, U, offsets)[0][0, 0]) + tol  # (the rate, its second output, unused)
 
         def at(tau: float) -> np.ndarray:
             return self._call(run, 1, Xa, Za, U, ta, tau - ta, location=True)[0][:, 0]
@@ -629,7 +707,7 @@ class HybridSimulator:
         run.grid = run.grid.copy()
         run.grid[i] = t_stop
         tau = t_stop - run.log.t_segment
-        run.store(X_stop[:, None], np.asarray(self.model.z_guess(tau, X_stop, U)), U, np.array([tau]),
+        run.store(X_stop[:, None], self.machine.z(tau, X_stop, U)[:, None], U, np.array([tau]),
                   np.zeros(1, dtype=int))
 
     def measure(self, X: np.ndarray, U: np.ndarray) -> dict[str, float]:
@@ -737,6 +815,19 @@ def illinois(evaluate: Callable[[float], tuple[float, Any]], a: float, fa: float
             fb = fb / 2 if kept == 1 else fb
             kept = 1
     return b, payload, b - a <= width
+
+
+def _call_size(n: int, up: bool = False) -> int:
+    """``n`` rounded to one of few sizes (1..16, then 2**k and 1.5 * 2**k), down or ``up``.
+
+    Integrators and mapped functions are built once per size, so a run that
+    splits its stretches at many different points builds some 40 of each at most.
+    """
+    if n <= 16:
+        return n
+    p = 1 << (n.bit_length() - 1)
+    sizes = (p, p * 3 // 2, 2 * p)
+    return min(s for s in sizes if s >= n) if up else max(s for s in sizes if s <= n)
 
 
 def _round_significant(values: np.ndarray, digits: int = 12) -> np.ndarray:

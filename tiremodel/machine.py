@@ -15,6 +15,7 @@ from dataclasses import dataclass, field
 import casadi as ca
 import numpy as np
 
+from .fastcall import BufferedFunction
 from .errors import ExtrapolationError, InconsistentStateError, SolverError, TireModelError
 from .modes import (
     GUARDS,
@@ -59,8 +60,8 @@ class EventLog:
     error : TireModelError or None
         The error that ended the run (a table left under Error extrapolation).
     inputs_at : callable
-        (segment time [s], X) -> U, the inputs at a state (the pieces of the
-        profiles over distance depend on x).
+        (segment time [s], X) -> U, the inputs at a state within the current
+        segment (the pieces of the profiles over distance depend on x).
     """
 
     t0: float = 0.0
@@ -116,6 +117,10 @@ class ModeMachine:
         self._min_parts = (t, X, U, offset, q, scales)
         self._min: dict[tuple[int, int], ca.Function] = {}
         self.names = tuple(s.name for s in self.specs)
+        self._info, self._info_names = BufferedFunction(model.info), model.info.name_out()
+        self._guards = BufferedFunction(self.guards)
+        self._lock_reset, self._brake_lock = BufferedFunction(model.lock_reset), BufferedFunction(model.brake_lock)
+        self._stored, self._z = BufferedFunction(model.stored_energy), BufferedFunction(model.z_guess)
         self._handlers: dict[Transition, Callable[..., np.ndarray]] = {
             Transition.BREAK_AWAY: self._break_away,
             Transition.ENTER_BAND: self._enter_band,
@@ -135,21 +140,45 @@ class ModeMachine:
     # -- numeric views of the plant's functions -------------------------------------------
     def info(self, t: float, X: np.ndarray, U: np.ndarray) -> dict[str, float]:
         """The plant's mode quantities at (t, X, U), as floats."""
-        return {k: float(v) for k, v in self.model.info(t=t, X=X, U=U).items()}
+        values = self._info(t, X, U)
+        return {name: float(v[0, 0]) for name, v in zip(self._info_names, values)}
+
+    @staticmethod
+    def state_after(reset: BufferedFunction, X: np.ndarray) -> np.ndarray:
+        """The state a reset function (lock_reset, brake_lock) gives, as a new array."""
+        return reset(X)[0].ravel().copy()
+
+    def z(self, t: float, X: np.ndarray, U: np.ndarray) -> np.ndarray:
+        """The algebraic states of (t, X, U) in closed form (the plant's z_guess), as a new array."""
+        return self._z(t, X, U)[0].ravel().copy()
 
     def guard_values(self, t: float, X: np.ndarray, U: np.ndarray) -> np.ndarray:
         """The guard vector at one state."""
-        return np.asarray(self.guards(t, X, U)).ravel()
+        return self._guards(t, X, U)[0].ravel().copy()
 
     def guard_min(self, mode: int, brake: int) -> ca.Function:
-        """(t, X, U, offset) -> the smallest guard armed in (mode, brake), each plus its offset."""
+        """(t, X, U, offset) -> the smallest guard armed in (mode, brake), each plus its offset, and its rate.
+
+        The rate d/dt [1/s] is the smallest guard's along the DAE in this mode
+        (the algebraic states in closed form): the engine uses it to see a
+        guard that dips below zero and back between two detection points.
+        """
         f = self._min.get((mode, brake))
         if f is None:
             t, X, U, offset, q, scales = self._min_parts
-            terms = [s.indicator(q, scales) + offset[i] for i, s in enumerate(self.specs) if armed_in(s, mode, brake)]
+            Z = self.model.z_guess(t, X, U)
+            xdot = self.model.dae(t, X, Z, U)[0]
+            best, rate = ca.SX(1.0), ca.SX(0.0)
+            for i, s in enumerate(self.specs):
+                if not armed_in(s, mode, brake):
+                    continue
+                g = s.indicator(q, scales) + offset[i]
+                g_rate = ca.jacobian(g, t) + ca.jtimes(g, X, xdot)
+                smaller = g < best
+                best, rate = ca.if_else(smaller, g, best), ca.if_else(smaller, g_rate, rate)
             f = self._min[(mode, brake)] = ca.Function(
-                f"guard_min_m{mode}_b{brake}".replace("-", "n"), [t, X, U, offset],
-                [ca.mmin(ca.vertcat(*terms)) if terms else ca.SX(1.0)], ["t", "X", "U", "offset"], ["g_min"])
+                f"guard_min_m{mode}_b{brake}".replace("-", "n"), [t, X, U, offset], [best, rate],
+                ["t", "X", "U", "offset"], ["g_min", "rate"])
         return f
 
     def index(self, transition: Transition) -> int | None:
@@ -225,7 +254,9 @@ class ModeMachine:
         if locked[self.i_mode] == TireMode.TRACTION:
             return locked
         new = self._slip_direction(t, X, U, prefer=-side)
-        if new is None or new == side:
+        if new is None:  # neither side agrees with itself (a massless compliant tread): the tread sticks
+            return self._try_lock(log, t, X, U, in_band_only=False)
+        if new == side:
             return X
         self._set_slip(t, X, U, new)
         log.record(log.t_segment + t, "mode", side, new, spec.reason)
@@ -248,7 +279,7 @@ class ModeMachine:
         if torque < 0:
             trial = X.copy()
             trial[self.i_brake] = BrakeState.HELD
-            trial = np.asarray(self.model.brake_lock(trial)).ravel()
+            trial = self.state_after(self._brake_lock, trial)
             if abs(self.info(t, trial, U)["T_hold"]) <= -torque:
                 log.record(log.t_segment + t, "brake", X[self.i_mode], X[self.i_mode], spec.reason)
                 return trial
@@ -290,20 +321,21 @@ class ModeMachine:
         if side * self.info(t, X, U)["v_s"] > self.params.v_traction_threshold:
             X[self.i_mode] = TireMode.slipping(side, in_band=False)
 
-    def _try_lock(self, log: EventLog, t: float, X: np.ndarray, U: np.ndarray) -> np.ndarray:
-        """Lock the tire if it is inside the band and the static limit can hold it."""
+    def _try_lock(self, log: EventLog, t: float, X: np.ndarray, U: np.ndarray,
+                  in_band_only: bool = True) -> np.ndarray:
+        """Lock the tire if it is inside the band (unless ``in_band_only`` is False) and the static limit holds it."""
         if not self.model.can_lock:
             return X
         before = self.info(t, X, U)
-        if abs(before["v_s"]) > self.params.v_traction_threshold * (1 + BAND_HYSTERESIS):
+        if in_band_only and abs(before["v_s"]) > self.params.v_traction_threshold * (1 + BAND_HYSTERESIS):
             return X
         trial = X.copy()
         trial[self.i_mode] = TireMode.TRACTION
-        trial = np.asarray(self.model.lock_reset(trial)).ravel()
+        trial = self.state_after(self._lock_reset, trial)
         after = self.info(t, trial, U)
         if after["N_eff"] <= 0 or abs(after["F_req"]) > after["F_s"]:
             return X
-        lost = float(self.model.stored_energy(X)) - float(self.model.stored_energy(trial))
+        lost = float(self._stored(X)[0][0, 0]) - float(self._stored(trial)[0][0, 0])
         log.record(log.t_segment + t, "mode", X[self.i_mode], 0, "lock", lost)
         return trial
 
@@ -326,7 +358,7 @@ class ModeMachine:
                     f"set initial.wheel_speed = \"auto\" or start slipping"
                 )
             X[self.i_mode] = TireMode.TRACTION
-            X = np.asarray(self.model.lock_reset(X)).ravel()
+            X = self.state_after(self._lock_reset, X)
         else:
             side = self._slip_direction(0.0, X, U, prefer=_sign(v_s))
             if side is None:  # no slip side is consistent: the tire sticks
@@ -345,7 +377,7 @@ class ModeMachine:
         spec = next(s for s in self.specs if s.transition is Transition.WHEEL_STOPS)
         trial = X.copy()
         trial[self.i_brake] = BrakeState.HELD
-        trial = np.asarray(self.model.brake_lock(trial)).ravel()
+        trial = self.state_after(self._brake_lock, trial)
         hold = self.info(0.0, trial, U)["T_hold"]
         if abs(hold) <= -self.info(0.0, X, U)["T"]:
             log.record(log.t0, "brake", X[self.i_mode], X[self.i_mode], spec.reason)
