@@ -37,7 +37,7 @@ import numpy as np  # noqa: E402
 
 import mpc.closed_loop as closed_loop  # noqa: E402
 from tiremodel.runner import build_simulator, quiet_casadi  # noqa: E402
-from tiremodel.scenario import load_scenario  # noqa: E402
+from scenarios.format import load_scenario  # noqa: E402
 
 CASES = ("traction/launch_snow", "traction/onto_ice", "traction/ice_onto_dry", "braking/abs_dry",
          "braking/abs_wet", "braking/abs_snow")

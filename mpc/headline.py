@@ -1,13 +1,7 @@
-"""The headline figures of traction control and ABS, for no control, the baseline and the MPC.
+"""The headline figures of traction control and ABS, each a function of a :class:`~tiremodel.results.SimulationResult`.
 
-``python -m mpc.headline`` runs the shipped scenarios of each case and prints
-the README's table (markdown): launch on packed snow, dry road onto ice, ice
-onto a dry road, and ABS stops on dry, wet and snowy roads, for no control,
-the baseline (``type = "pi"``), the MPC on its sensors (``road =
-"estimated"``, with its belief starting too high, too low, and with
-control.md's noise) and the oracle (``road = "known"``, labelled so).
-
-The figures, each a function of a :class:`~tiremodel.results.SimulationResult`:
+``benchmarks/headline_figures.py`` prints the README's table of them for the
+shipped scenarios (no control, the baseline, the MPC on its sensors, the oracle).
 
 - :func:`launch_figure`: mean acceleration over the run as a fraction of
   ``mu_s*g``, and the fraction of rows in traction;
@@ -20,34 +14,14 @@ The figures, each a function of a :class:`~tiremodel.results.SimulationResult`:
 
 from __future__ import annotations
 
-import argparse
 import math
-import sys
-from collections.abc import Callable, Sequence
-from pathlib import Path
 
 import numpy as np
 
 from tiremodel import GRAVITY
 from tiremodel.results import SimulationResult
-from tiremodel.runner import simulate
-from tiremodel.scenario import load_scenario
 
-from .closed_loop import simulate_closed_loop
-
-__all__ = ["launch_figure", "regain_time", "grip_time", "stop_excess", "run_file", "table", "main"]
-
-ROOT = Path(__file__).resolve().parent.parent / "scenarios"
-
-CONTROLLERS = (
-    ("none", "none"),
-    ("baseline", "pi"),
-    ("MPC, belief too high", "mpc_high"),
-    ("MPC, belief too low", "mpc_low"),
-    ("MPC, too high + noise", "mpc_high_noise"),
-    ("MPC, known road (oracle)", "mpc_known"),
-)
-"""Columns of the table: a heading and the suffix of the scenario file."""
+__all__ = ["launch_figure", "regain_time", "grip_time", "stop_excess"]
 
 
 def launch_figure(result: SimulationResult) -> tuple[float, float]:
@@ -88,61 +62,3 @@ def stop_excess(result: SimulationResult) -> float:
     v0 = float(result.V_x[0])
     ideal = v0**2 / (2 * float(result.mu_s[0]) * GRAVITY)
     return 100.0 * (float(result.x[-1]) / ideal - 1.0)
-
-
-def run_file(path: Path) -> SimulationResult:
-    """The closed-loop (or open-loop) result of a scenario file."""
-    scn = load_scenario(path)
-    if scn.controller_type == "none":
-        return simulate(scn)
-    return simulate_closed_loop(scn)[0]
-
-
-CASES: tuple[tuple[str, str, Callable[[SimulationResult], str]], ...] = (
-    ("launch on packed snow (0.3/0.2), 3 s: mean acceleration / mu_s g, rows in traction", "traction/launch_snow",
-     lambda r: "{:.3f}, {:.1%}".format(*launch_figure(r))),
-    ("dry onto ice at 50 m: traction regained after", "traction/onto_ice",
-     lambda r: _seconds(regain_time(r, 50.0))),
-    ("ice onto dry at 10 m: 0.9 mu_s of the dry road reached after", "traction/ice_onto_dry",
-     lambda r: _seconds(grip_time(r, 10.0))),
-    ("ABS from 25 m/s, dry (0.9/0.7): distance over v0^2/(2 mu_s g)", "braking/abs_dry",
-     lambda r: f"{stop_excess(r):+.1f} %"),
-    ("ABS from 25 m/s, wet (0.6/0.45)", "braking/abs_wet", lambda r: f"{stop_excess(r):+.1f} %"),
-    ("ABS from 25 m/s, snow (0.3/0.2)", "braking/abs_snow", lambda r: f"{stop_excess(r):+.1f} %"),
-)
-
-
-def _seconds(value: float) -> str:
-    return "never" if not math.isfinite(value) else f"{value:.3f} s"
-
-
-def table(root: Path = ROOT, progress: Callable[[str], None] | None = None) -> str:
-    """The markdown table of :data:`CASES` x :data:`CONTROLLERS` (a cell is "-" where no file is shipped)."""
-    lines = ["| case | " + " | ".join(h for h, _ in CONTROLLERS) + " |",
-             "|---|" + "---|" * len(CONTROLLERS)]
-    for title, stem, figure in CASES:
-        cells = []
-        for _, suffix in CONTROLLERS:
-            path = root / f"{stem}_{suffix}.toml"
-            if not path.exists():
-                cells.append("-")
-                continue
-            if progress:
-                progress(str(path))
-            cells.append(figure(run_file(path)))
-        lines.append(f"| {title} | " + " | ".join(cells) + " |")
-    return "\n".join(lines)
-
-
-def main(argv: Sequence[str] | None = None) -> int:
-    """Print the table; ``--quiet`` drops the progress lines on stderr."""
-    parser = argparse.ArgumentParser(prog="python -m mpc.headline", description=__doc__.splitlines()[0])
-    parser.add_argument("--quiet", action="store_true")
-    args = parser.parse_args(argv)
-    progress = None if args.quiet else (lambda p: print(f"running {p}", file=sys.stderr))
-    print(table(progress=progress))
-    return 0
-
-
-if __name__ == "__main__":  # pragma: no cover
-    raise SystemExit(main())

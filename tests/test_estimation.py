@@ -12,10 +12,10 @@ from mpc.closed_loop import simulate_closed_loop
 from mpc.estimator import EstimatorConfig, FrictionEstimator, ObservedState, SlipObserver
 from mpc.measurement import BeliefPrior, MeasurementSpec, Road, Sensors, parse_measurement
 from tiremodel import Tire
-from tiremodel.cli import main
+from scenarios.cli import main
 from tiremodel.errors import ParameterError, ScenarioError
 from tiremodel.runner import simulate
-from tiremodel.scenario import parse_scenario
+from scenarios.format import parse_scenario
 
 from test_cli import dump_toml
 

@@ -37,10 +37,10 @@ from mpc import (
 )
 from mpc.closed_loop import simulate_closed_loop, summarize
 from tiremodel import GRAVITY, Tire, TireParameters, VehicleParameters
-from tiremodel.cli import main
+from scenarios.cli import main
 from tiremodel.errors import ParameterError
 from tiremodel.runner import simulate
-from tiremodel.scenario import parse_scenario
+from scenarios.format import parse_scenario
 
 pytestmark = pytest.mark.filterwarnings("ignore:Event support is experimental")
 
@@ -802,8 +802,9 @@ def test_cli_writes_controller_json_beside_the_csv(tmp_path, capsys, variant):
     assert out.exists() and summary_file.exists()
     s = json.loads(summary_file.read_text())
     ctype = variant.split("_")[0]
-    assert SUMMARY_KEYS <= set(s) and s["type"] == ctype and s["steps"] == 30
-    assert {"median", "p99", "max"} <= set(s["solve_time_ms"]) and {"median", "max"} <= set(s["iterations"])
+    # the file names the QP iterations apart from [controller] iterations (real-time iterations per sample)
+    assert SUMMARY_KEYS - {"iterations"} | {"qp_iterations"} <= set(s) and s["type"] == ctype and s["steps"] == 30
+    assert {"median", "p99", "max"} <= set(s["solve_time_ms"]) and {"median", "max"} <= set(s["qp_iterations"])
     printed = capsys.readouterr().out
     assert f"controller {ctype}: 30 steps" in printed
     header = out.read_text().splitlines()[0].split(",")

@@ -1,8 +1,8 @@
-"""Every shipped scenario runs and meets its [expect]; each controller's expectation fails without control.
+"""The shipped traction and ABS scenarios compared: each controller's [expect] fails without control, the MPC
+beats the baseline, which beats no control, and issue 7's Done-when figures.
 
-The runs are cached per file for the module, so the comparisons between
-controllers (the MPC beats the baseline, which beats no control) and the
-Done-when figures of issue 7 reuse them.
+(Every shipped scenario's own [expect] is a test of the pytest plugin, scenarios/pytest_plugin.py.)
+The runs are cached per file for the module.
 """
 
 from __future__ import annotations
@@ -14,38 +14,26 @@ import numpy as np
 import pytest
 
 from mpc.headline import grip_time, launch_figure, regain_time, stop_excess
-from tiremodel.cli import run_scenario
-from tiremodel.expect import check_expectations
+from scenarios.dispatch import run_scenario
+from scenarios.expect import check_expectations
+from scenarios.format import load_scenario
 from tiremodel.results import SimulationResult
-from tiremodel.scenario import Scenario, load_scenario
+from tiremodel.scenario import Scenario
 
 ROOT = Path(__file__).resolve().parent.parent / "scenarios"
-FILES = sorted(ROOT.rglob("*.toml"))
+FILES = sorted(p for d in ("traction", "braking") for p in (ROOT / d).glob("*.toml"))
 CONTROLLED = [p for p in FILES if load_scenario(p).controller_type != "none"]
 
 
 @functools.lru_cache(maxsize=None)
 def run(path: Path) -> tuple[Scenario, SimulationResult, dict | None]:
     scn = load_scenario(path)
-    result, summary = run_scenario(scn, optimize=True)
-    return scn, result, summary
+    outcome = run_scenario(scn, optimize=False)
+    return scn, outcome.result, outcome.summary
 
 
 def _run(name: str) -> SimulationResult:
     return run(ROOT / name)[1]
-
-
-@pytest.mark.parametrize("path", FILES, ids=[p.name for p in FILES])
-def test_shipped_scenario_meets_its_expectations(path):
-    scn, result, summary = run(path)
-    assert len(result) > 1 and result.success
-    if not scn.expect:  # a study's base case (tiremodel study): it runs, there is nothing to check
-        assert scn.optimal_control, f"{path.name} has no [expect]"
-        return
-    ok, lines = check_expectations(result, scn.expect, scn.file)
-    assert ok, "; ".join(lines)
-    if summary is not None and summary.get("type") in ("mpc", "pi"):
-        assert summary["failures"] == 0, summary["failure_log"]
 
 
 def _uncontrolled(path: Path) -> Path:
