@@ -8,7 +8,7 @@ shipped scenarios (no control, the baseline, the MPC on its sensors, the oracle)
 - :func:`regain_time`: seconds from reaching the road change (a distance) to
   the first row back in traction;
 - :func:`grip_time`: seconds from reaching the road change to the first row
-  whose road force reaches ``fraction * mu_s * N`` of the new road;
+  whose road force reaches ``fraction * mu_s * N`` of the new road (its last row's);
 - :func:`stop_excess`: stopping distance over ``v0^2/(2 mu_s g)``, in percent.
 """
 
@@ -50,9 +50,12 @@ def regain_time(result: SimulationResult, x_change: float) -> float:
 
 
 def grip_time(result: SimulationResult, x_change: float, fraction: float = 0.9) -> float:
-    """Seconds from reaching ``x_change`` [m] to the first row with |F_x| >= fraction*mu_s*N (inf if never)."""
+    """Seconds from reaching ``x_change`` [m] to the first row with |F_x| >= fraction*mu_s*N (inf if never).
+
+    ``mu_s`` is the new road's: the last row's.
+    """
     i = _change_index(result, x_change)
-    F, limit = np.abs(result.F_x[i:]), fraction * result.mu_s[i:] * result.N[i:]
+    F, limit = np.abs(result.F_x[i:]), fraction * float(result.mu_s[-1]) * result.N[i:]
     hit = np.nonzero(F >= limit)[0]
     return float(result.t[i + hit[0]] - result.t[i]) if len(hit) else math.inf
 
