@@ -49,8 +49,12 @@ __all__ = [
 BAND_HYSTERESIS = 1e-3
 """The band is left at (1 + this) * v_traction_threshold and entered at v_traction_threshold."""
 
-FORCE_HYSTERESIS = 1e-6
-"""A slipping tire locks once |F_req| <= (1 - this) * F_s; it breaks away at |F_req| > F_s."""
+FORCE_HYSTERESIS = 1e-3
+"""A slipping tire locks once |F_req| <= (1 - this) * F_s; it breaks away at |F_req| > F_s.
+
+0.1 % of F_s: a compliant tire unloading at the friction limit sticks and slips
+across this gap (a few thousand times in a 0.1 s unloading); at 1e-6 it did so
+every few nanoseconds, for ever."""
 
 
 class TireMode(enum.IntEnum):
@@ -211,8 +215,9 @@ GUARDS: tuple[GuardSpec, ...] = (
     GuardSpec("distance_behind", None, None,
               lambda q, s: (q["x"] - q["x_prev"]) / s.distance,
               Transition.INPUT_STEP, "profile breakpoint", needs="distance"),
+    # N under the threshold; or a piece that starts disengaged (N has just crossed it, nudged below)
     GuardSpec("unload", frozenset({TireMode.TRACTION}), None,
-              lambda q, s: (q["N"] - q["F_vertical_threshold"]) / s.force,
+              lambda q, s: ca.if_else(q["engaged"], (q["N"] - q["F_vertical_threshold"]) / s.force, -1.0),
               Transition.BREAK_AWAY, "normal force below threshold"),
     GuardSpec("breakaway", frozenset({TireMode.TRACTION}), None, _grip,
               Transition.BREAK_AWAY, "breakaway", "locks only at (1 - FORCE_HYSTERESIS) F_s"),
