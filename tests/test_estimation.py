@@ -198,3 +198,40 @@ def test_abs_on_noisy_sensors_stops_within_7_percent_whatever_the_seed(seed, bel
     res = simulate_closed_loop(parse_scenario(d, "test"))[0]
     ideal = 25.0**2 / (2 * 0.9 * 9.80665)
     assert ideal <= res.x[-1] <= 1.07 * ideal
+
+
+def test_baseline_cycle_dumps_on_slip_and_reapplies_below_the_breakaway_torque():
+    from mpc.baseline import CycleConfig, SlipCycleController
+
+    ctl = SlipCycleController(0.3, 400.0, 0.01, CycleConfig(dump_fraction=0.5, reapply_fraction=0.9,
+                                                             reapply_rate=0.5, ramp_doubling=0.1))
+    M = (0.9, 0.7)
+    assert ctl(0.0, V_x=10.0, Omega=33.0, demand=-3000.0, M=M) == -3000.0  # apply: the demand
+    T = ctl(0.01, V_x=10.0, Omega=20.0, demand=-3000.0, M=M, slipping=True)  # dump
+    assert T == pytest.approx(-0.5 * 0.3 * 0.7 * 400.0 * 9.80665) and ctl.T_break == 3000.0
+    T = ctl(0.02, V_x=10.0, Omega=33.0, demand=-3000.0, M=M)  # back in traction: reapply at 0.9 x 3000
+    assert T == pytest.approx(-2700.0)
+    ramp = [ctl(0.03 + 0.01 * k, V_x=10.0, Omega=33.0, demand=-3000.0, M=M) for k in range(30)]
+    steps = -np.diff([-2700.0, *ramp])
+    assert np.all(ramp[-1] == -3000.0) and np.all(np.asarray(ramp) <= 0) and np.all(np.asarray(ramp) >= -3000.0)
+    assert steps[3] > steps[0]  # the ramp's rate grows while the tire holds
+    assert ctl(0.5, V_x=10.0, Omega=33.0, demand=200.0, M=M) == 200.0  # never beyond nor against the demand
+
+
+@pytest.mark.parametrize("v_s", [-0.8, -0.2, 0.3, 1.5])
+def test_mpc_recovery_torque_closes_the_slip_in_one_sample(v_s):
+    """While slipping, dv_s/dt = K*(F_req(T) - sigma*F_k); the recovery torque makes v_s + dt*dv_s/dt = 0."""
+    from mpc.traction import MPCConfig, TractionMPC
+    from tiremodel import QuarterCar, TireParameters, VehicleParameters
+    from tiremodel.options import FrictionModel
+
+    tire = Tire(TireParameters(friction_model=FrictionModel.SIGNAL))
+    veh = VehicleParameters(mass=400.0, wheel_inertia=1.2)
+    ctl = TractionMPC(tire, veh, MPCConfig(horizon=5))
+    V, N, M = 15.0, veh.mass * 9.80665, (0.9, 0.7)
+    Omega = (V + v_s) / tire.params.tire_radius
+    T = ctl.recovery_torque(V, Omega, N, M)
+    car = QuarterCar(tire, veh)
+    F = np.sign(v_s) * 0.7 * N
+    K = 1 / veh.mass + tire.params.tire_radius**2 / veh.wheel_inertia
+    assert v_s + 0.01 * K * (float(car.traction_force_required(V, T, N)) - F) == pytest.approx(0.0, abs=1e-9)
