@@ -123,6 +123,11 @@ def validate(scn: Scenario) -> None:
             known = [name for name in QP_SOLVERS if casadi.has_conic(name)]
             raise ScenarioError(f"controller.qp_solver: {cfg['qp_solver']!r} is not a QP solver of this CasADi; "
                                 f"use one of {', '.join(known)}", scn.file, "controller.qp_solver")
+    if ctype != "none":  # [controller].road and its belief, [measurement] (control.md)
+        from mpc.measurement import parse_measurement, parse_road
+
+        parse_road(cfg, scn.file)
+        parse_measurement(scn.measurement, scn.file)
     if scn.optimal_control:
         from mpc.braking import BrakingConfig
 

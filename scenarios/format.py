@@ -85,7 +85,7 @@ def with_override(data: Mapping[str, Any], key: str, value: Any, file: str = "")
                             file, key)
     section, name = parts
     if section not in SECTIONS or SECTIONS[section] is None and section not in ("tire", "optimal_control",
-                                                                               "controller"):
+                                                                               "controller", "measurement"):
         raise ScenarioError(f"grid key {key!r}: unknown section {section!r}", file, key)
     out.setdefault(section, {})
     if not isinstance(out[section], dict):
@@ -301,13 +301,17 @@ def parse_scenario(data: Mapping[str, Any], file: str = "<scenario>") -> Scenari
         raise rd.fail("controller.type", f"{controller.get('type')!r} must be \"mpc\", \"pi\" or \"none\"")
     if ctype != "none" and has_rig:
         raise rd.fail("controller.type", "a controller needs the quarter car, not the test rig")
+    measurement = rd.section("measurement")
+    if measurement and ctype == "none":
+        notes.append(f"{file}: [measurement] is ignored: there is no controller to read the sensors")
     expect = rd.section("expect")
     optimal_control = rd.section("optimal_control")
 
     scn = Scenario(
         file=file, name=name, tire=tire, vehicle=vehicle, initial=initial, inputs=inputs,
         stop_time=stop_time, output_step=output_step, stop_when_stopped=stop_when == "stopped", reltol=reltol,
-        controller=dict(controller), optimal_control=dict(optimal_control), expect=dict(expect),
+        controller=dict(controller), measurement=dict(measurement), optimal_control=dict(optimal_control),
+        expect=dict(expect),
         data=copy.deepcopy(dict(data)), warnings=tuple(notes),
     )
     _plausible(scn, data)

@@ -31,6 +31,7 @@ SECTIONS: dict[str, tuple[str, ...] | None] = {
     "input": ("torque", "mu_static", "mu_kinetic"),
     "simulation": ("stop_time", "output_step", "stop_when", "reltol"),
     "controller": None,  # checked by the controller that reads it
+    "measurement": None,  # checked by the controller's sensors (mpc.measurement)
     "optimal_control": None,  # checked by the optimal control problem that reads it
     "expect": None,  # checked by tiremodel.expect
 }
@@ -75,7 +76,7 @@ def check_sections(data: Mapping[str, Any], file: str) -> None:
         if key not in SECTIONS:
             raise ScenarioError(f"{key}: unknown section or key" + suggest(key, SECTIONS), file, key)
         allowed = SECTIONS[key]
-        if allowed is not None or key in ("tire", "controller", "optimal_control", "expect"):
+        if allowed is not None or key in ("tire", "controller", "measurement", "optimal_control", "expect"):
             if not isinstance(value, dict):
                 raise ScenarioError(f"{key}: must be a table [{key}], not {type(value).__name__}", file, key)
         for name in value if allowed is not None else ():

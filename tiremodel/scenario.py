@@ -3,7 +3,7 @@
 A :class:`Scenario` is what the layers share: the tire's parameters, the plant,
 the initial state, the inputs over time or distance and the run's settings,
 typed and checked, plus the raw sections that the layers above read themselves
-(``[controller]`` by :mod:`mpc.closed_loop`, ``[optimal_control]`` by
+(``[controller]`` and ``[measurement]`` by :mod:`mpc.closed_loop`, ``[optimal_control]`` by
 :mod:`mpc.braking`, ``[expect]`` by the scenario tests), each with
 :func:`read_section`. Reading one from a TOML file (the scenario file format of
 scenario-format.md) is the application layer's job: :mod:`scenarios.format`.
@@ -50,6 +50,8 @@ class Scenario:
         Relative tolerance of IDAS.
     controller : dict
         The raw ``[controller]`` section (empty: open loop).
+    measurement : dict
+        The raw ``[measurement]`` section (control.md; read by the controller's sensors, mpc.measurement).
     optimal_control : dict
         The raw ``[optimal_control]`` section (empty when absent).
     expect : dict
@@ -69,6 +71,7 @@ class Scenario:
     stop_when_stopped: bool = False
     reltol: float = 1e-9
     controller: dict[str, Any] = field(default_factory=dict)
+    measurement: dict[str, Any] = field(default_factory=dict)
     optimal_control: dict[str, Any] = field(default_factory=dict)
     expect: dict[str, Any] = field(default_factory=dict)
     data: dict[str, Any] = field(default_factory=dict)
