@@ -206,7 +206,7 @@ def main(argv=None) -> int:
         res, summary, wall_cl, cap = run_closed_loop(scn, record=False)
         ctl = cap["controller"]
         H = ctl.config.horizon
-        st, it = summary["solve_time_ms"], summary["iterations"]
+        st, it = summary["solve_time_ms"], summary["qp_iterations"]
         traction = float(np.mean(res.mode == 0))
         cpu = cap["timed"].cpu_ms
         rows_ctl.append((name, H, summary["steps"], summary["failures"], st["median"], st["p99"], st["max"],

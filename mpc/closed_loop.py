@@ -19,7 +19,7 @@ from tiremodel import Tire
 from tiremodel.errors import ParameterError, ScenarioError, TireModelError
 from tiremodel.options import FrictionModel
 from tiremodel.results import SimulationResult
-from tiremodel.runner import build_simulator, quiet_casadi
+from tiremodel.runner import build_simulator
 from tiremodel.scenario import Scenario, read_section
 from tiremodel.units import Kind
 
@@ -161,7 +161,8 @@ def summarize(ctype: str, controller: Any) -> dict[str, Any]:
         "failures": len(controller.failures),
         "solve_time_ms": {"median": float(np.median(times)), "p99": float(np.percentile(times, 99)),
                           "max": float(np.max(times))},
-        "iterations": {"median": float(np.median(iters)), "max": int(np.max(iters))},
+        # the solver's QP iterations per step, named apart from [controller] iterations (real-time iterations)
+        "qp_iterations": {"median": float(np.median(iters)), "max": int(np.max(iters))},
         "failure_log": [{"t": t, "status": s, "V_x": v, "Omega": w} for t, s, (v, w) in controller.failures[:20]],
     }
 
@@ -174,7 +175,7 @@ def simulate_closed_loop(scn: Scenario) -> tuple[SimulationResult, dict[str, Any
     result : SimulationResult
         With ``road = "estimated"`` also the columns ``mu_s_est``, ``mu_k_est``.
     summary : dict or None
-        ``{"type", "steps", "failures", "solve_time_ms": {...}, "iterations": {...}, "road", ...}``
+        ``{"type", "steps", "failures", "solve_time_ms": {...}, "qp_iterations": {...}, "road", ...}``
         (and ``"belief"`` at the end for the estimated road); None for
         ``type = "none"`` (the open-loop simulation).
     """
@@ -184,25 +185,32 @@ def simulate_closed_loop(scn: Scenario) -> tuple[SimulationResult, dict[str, Any
         return simulate(scn), None
     loop, controller, sample_time, design = build_controller(scn)
     sim = build_simulator(scn)
-    with quiet_casadi():
-        try:
-            result = sim.run(scn.initial, scn.inputs, scn.stop_time, scn.output_step, controller=loop,
-                             sample_time=sample_time)
-        except TireModelError as err:
-            partial = getattr(err, "partial_result", None)
-            if partial is not None and loop.estimator is not None and loop.beliefs:
-                _add_belief(partial, loop)
-            raise
+    try:
+        result = sim.run(scn.initial, scn.inputs, scn.stop_time, scn.output_step, controller=loop,
+                         sample_time=sample_time)
+    except TireModelError as err:
+        # a failed run keeps what the controller did up to it: the belief columns and the summary
+        partial = getattr(err, "partial_result", None)
+        if partial is not None and loop.estimator is not None and loop.beliefs:
+            _add_belief(partial, loop)
+        err.controller_summary = _summary(scn, controller, loop, design, sample_time)  # type: ignore[attr-defined]
+        raise
+    if loop.estimator is not None and loop.beliefs:
+        _add_belief(result, loop)
+    return result, _summary(scn, controller, loop, design, sample_time)
+
+
+def _summary(scn: Scenario, controller: Any, loop: ClosedLoop, design: Any, sample_time: float) -> dict[str, Any]:
+    """The controller summary: solve times and statuses, the design, what the controller knew of the road."""
     summary = summarize(scn.controller_type, controller)
     summary["design"] = design
     summary["sample_time_s"] = sample_time
     summary["road"] = Road.KNOWN.value if loop.estimator is None else Road.ESTIMATED.value
     if loop.estimator is not None and loop.beliefs:
-        _add_belief(result, loop)
         last = loop.beliefs[-1][1]
         summary["belief"] = {"mu_s_est": last.mu_s, "mu_k_est": last.mu_k, "mu_s_lower": last.lo,
                              "mu_s_upper": last.hi, "breakaways": loop.estimator.breakaways}
-    return result, summary
+    return summary
 
 
 def _add_belief(result: SimulationResult, loop: ClosedLoop) -> None:

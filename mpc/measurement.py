@@ -9,10 +9,9 @@ driver's demand. The road (``mu_s``, ``mu_k`` and the true ``N``) is in it
 only with ``road = "known"``, the oracle. No controller reads the scenario's
 inputs: this module is the one place that does.
 
-``a_x`` is ``dV_x/dt`` of the hub at the sample instant, from the quarter
-car's own functions: ``m*a_x = F_x - hub_resistance(V_x, N)`` with ``F_x``
-the traction force required (``traction_force_required``) while the tire
-rolls and ``sigma*F_k`` (``Tire.friction_limits``) while it slips.
+``a_x`` is ``dV_x/dt`` of the hub at the sample instant, under the torque
+held over the last sample: the hybrid simulator's own (its ``measure`` gives
+it from the plant's equations in the current mode, compliance included).
 """
 
 from __future__ import annotations
@@ -25,7 +24,7 @@ from typing import Any
 
 import numpy as np
 
-from tiremodel import QuarterCar, Tire, VehicleParameters
+from tiremodel import Tire, VehicleParameters
 from tiremodel.errors import ParameterError, ScenarioError
 from tiremodel.profiles import Basis, Profile
 from tiremodel.units import Kind, to_si
@@ -197,7 +196,7 @@ class Sensors:
     Parameters
     ----------
     tire : Tire
-        The plant's tire (the truth: used to compute a_x, never handed on).
+        The plant's tire (the truth, never handed on).
     vehicle : VehicleParameters
     inputs : mapping of str to Profile
         The scenario's inputs: ``"T"`` the driver's demand, ``"N"``, and
@@ -213,9 +212,6 @@ class Sensors:
         self.inputs = inputs
         self.spec = spec
         self.road = road
-        car = QuarterCar(tire, vehicle)
-        self._required = car.traction_force_required
-        self._resistance = car.hub_resistance
         self._rng = np.random.Generator(np.random.PCG64(spec.seed))
         self._sigma = np.array([spec.wheel_speed_noise, spec.vehicle_speed_noise, spec.acceleration_noise])
 
@@ -226,22 +222,8 @@ class Sensors:
         return float(prof.value(x if prof.basis is Basis.DISTANCE else t))
 
     def acceleration(self, t: float, plant: Mapping[str, float]) -> float:
-        """dV_x/dt of the hub [m/s^2] at this instant, from the quarter car's functions."""
-        V, W, x = plant["V_x"], plant["Omega"], plant.get("x", 0.0)
-        N = self._input("N", t, x)
-        M = [self._input("mu_s", t, x), self._input("mu_k", t, x)]
-        resist = float(self._resistance(V, N))
-        mode = int(np.sign(round(plant.get("tire_mode", 0.0))))
-        if mode != 0:
-            S = self.tire.slip(V, W)[0]
-            F = mode * float(self.tire.friction_limits(S, N, M)[1])
-        elif round(plant.get("brake", 1.0)) == 0:  # wheel held by the brake, tire rolling: standing still
-            F = resist
-        else:
-            T = plant.get("T", 0.0)
-            T_axle = T if T >= 0 else T * float(round(plant.get("brake", 1.0)))
-            F = float(self._required(V, T_axle, N))
-        return (F - resist) / self.vehicle.mass
+        """dV_x/dt of the hub [m/s^2] at this instant: the plant's own (:meth:`HybridSimulator.measure`)."""
+        return float(plant["a_x"])
 
     def measure(self, t: float, plant: Mapping[str, float]) -> Measurement:
         """The sample at ``t``: noisy Omega, V_x, a_x and the demand (and the road if known)."""

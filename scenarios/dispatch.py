@@ -182,9 +182,6 @@ def run_scenario(scn: Scenario, *, optimize: bool = True, warm_start: Any = None
         from mpc.closed_loop import simulate_closed_loop
 
         result, loop_summary = simulate_closed_loop(scn)
-        if loop_summary is not None and "iterations" in loop_summary:
-            # the solver's QP iterations per step, named apart from [controller] iterations (real-time iterations)
-            loop_summary["qp_iterations"] = loop_summary.pop("iterations")
         return Outcome(scn, kind, result, loop_summary, notes=tuple(notes))
     from tiremodel.runner import simulate
 

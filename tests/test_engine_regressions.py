@@ -13,6 +13,7 @@ found, one file each in tests/data/engine/.
 from __future__ import annotations
 
 import csv
+import json
 import sys
 from pathlib import Path
 from typing import Any
@@ -220,3 +221,22 @@ def test_endless_chatter_is_a_solver_error_in_bounded_time(monkeypatch):
     with pytest.raises(SolverError, match=r"^t = 0\.108\d* s: 1000 guard crossings within .* \(Zeno\)") as err:
         simulate(scn)
     assert err.value.partial_result is not None and err.value.partial_result.success is False
+
+
+def test_a_failed_closed_loop_run_writes_its_rows_events_and_controller_summary(tmp_path):
+    # a table tire under the estimating MPC whose slip leaves a tiny table under Error extrapolation at once
+    data = merged(BASE, tire={"friction_model": "Table lookup kinetic friction coefficient", "slip_vector": [0, 0.001],
+                              "kinetic_friction_coefficient_vector": [0.7, 0.7], "friction_extrapolation_type": "Error",
+                              "kinetic_friction_coefficient": None},
+                  initial={"speed": "20 m/s"}, input={"torque": -3000.0}, simulation={"stop_time": "1 s"},
+                  controller={"type": "mpc", "road": "estimated"})
+    path = tmp_path / "fails.toml"
+    path.write_text(dump_toml(data))
+    out, events = tmp_path / "r.csv", tmp_path / "e.csv"
+    assert main(["simulate", str(path), "--out", str(out), "--events", str(events)]) == 2
+    summary = json.loads((tmp_path / "r.controller.json").read_text())
+    assert summary["type"] == "mpc" and summary["steps"] >= 1 and "qp_iterations" in summary
+    with open(out) as fh:
+        rows = list(csv.DictReader(fh))
+    assert rows and "mu_s_est" in rows[0]
+    assert events.read_text().splitlines()[0] == "t,from_mode,to_mode,reason"

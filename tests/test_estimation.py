@@ -14,7 +14,7 @@ from mpc.measurement import BeliefPrior, MeasurementSpec, Road, Sensors, parse_m
 from tiremodel import Tire
 from scenarios.cli import main
 from tiremodel.errors import ParameterError, ScenarioError
-from tiremodel.runner import simulate
+from tiremodel.runner import build_simulator, simulate
 from scenarios.format import parse_scenario
 
 from test_cli import dump_toml
@@ -104,25 +104,31 @@ def test_noise_is_reproducible_from_the_seed():
 @pytest.mark.parametrize("name", ["traction/launch_snow_none.toml", "braking/abs_dry_none.toml",
                                   "traction/onto_ice_none.toml"])
 def test_sensed_acceleration_is_the_hubs_dV_dt(name):
-    """a_x from the quarter car's functions against a finite difference of the simulated V_x."""
+    """The a_x the simulator hands a controller against a finite difference of the simulated V_x."""
     d = _data(name, "1.0 s")
     d["simulation"].pop("stop_when", None)
     scn = parse_scenario(d, "test")
-    res = simulate(scn)
-    sensors = Sensors(Tire(scn.tire), scn.vehicle, scn.inputs, MeasurementSpec(), Road.ESTIMATED)
+    sensed: dict[float, float] = {}
+    demand = scn.inputs["T"]
+
+    def recorder(t: float, plant: dict[str, float]) -> float:  # passes the demand through, notes a_x
+        sensed[round(t, 9)] = plant["a_x"]
+        return float(demand.value(t))
+
+    res = build_simulator(scn).run(scn.initial, scn.inputs, scn.stop_time, scn.output_step, controller=recorder,
+                                   sample_time=0.007)
     dVdt = np.gradient(res.V_x, res.t)
-    rows = [i for i in range(5, len(res) - 5, 7) if np.all(res.mode[i - 2:i + 3] == res.mode[i])]
+    rows = [i for i in range(5, len(res) - 5) if round(res.t[i], 9) in sensed
+            and np.all(res.mode[i - 2:i + 3] == res.mode[i]) and np.all(res.T[i - 2:i + 3] == res.T[i])]
     assert len(rows) > 50
     for i in rows:
-        plant = {"V_x": res.V_x[i], "Omega": res.Omega[i], "x": res.x[i], "tire_mode": res.mode[i],
-                 "brake": res.brake[i], "T": res.T[i]}
-        assert sensors.acceleration(res.t[i], plant) == pytest.approx(dVdt[i], abs=2e-3)
+        assert sensed[round(res.t[i], 9)] == pytest.approx(dVdt[i], abs=2e-3)
 
 
 def test_only_the_oracle_reads_the_road():
     d = _data("traction/onto_ice_mpc_high.toml")
     scn = parse_scenario(d, "test")
-    plant = {"V_x": 15.0, "Omega": 50.0, "x": 60.0, "tire_mode": 0.0, "brake": 1.0, "T": 300.0}
+    plant = {"V_x": 15.0, "Omega": 50.0, "x": 60.0, "tire_mode": 0.0, "brake": 1.0, "T": 300.0, "a_x": 0.4}
     for road in Road:
         meas = Sensors(Tire(scn.tire), scn.vehicle, scn.inputs, MeasurementSpec(), road).measure(0.5, plant)
         assert meas.demand == 300.0 and meas.Omega == 50.0 and meas.V_x == 15.0

@@ -755,7 +755,7 @@ def test_onto_ice_estimating_mpc_regains_traction_within_0_2_s():
     assert summary["road"] == "estimated" and summary["belief"]["mu_k_est"] == pytest.approx(0.08, abs=0.02)
 
 
-SUMMARY_KEYS = {"type", "steps", "failures", "solve_time_ms", "iterations"}
+SUMMARY_KEYS = {"type", "steps", "failures", "solve_time_ms", "qp_iterations"}
 
 
 @pytest.mark.parametrize("ctype", ["mpc", "pi"])
@@ -765,7 +765,7 @@ def test_controller_summary(launch_runs, ctype):
     assert s["type"] == ctype
     assert s["steps"] == 100  # 1 s at 10 ms
     assert isinstance(s["steps"], int) and isinstance(s["failures"], int)
-    st, it = s["solve_time_ms"], s["iterations"]
+    st, it = s["solve_time_ms"], s["qp_iterations"]
     assert set(st) >= {"median", "p99", "max"} and set(it) >= {"median", "max"}
     assert 0.0 <= st["median"] <= st["p99"] <= st["max"] and all(math.isfinite(v) for v in st.values())
     assert 0 <= it["median"] <= it["max"]
@@ -803,7 +803,7 @@ def test_cli_writes_controller_json_beside_the_csv(tmp_path, capsys, variant):
     s = json.loads(summary_file.read_text())
     ctype = variant.split("_")[0]
     # the file names the QP iterations apart from [controller] iterations (real-time iterations per sample)
-    assert SUMMARY_KEYS - {"iterations"} | {"qp_iterations"} <= set(s) and s["type"] == ctype and s["steps"] == 30
+    assert SUMMARY_KEYS <= set(s) and s["type"] == ctype and s["steps"] == 30
     assert {"median", "p99", "max"} <= set(s["solve_time_ms"]) and {"median", "max"} <= set(s["qp_iterations"])
     printed = capsys.readouterr().out
     assert f"controller {ctype}: 30 steps" in printed
