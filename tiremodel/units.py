@@ -35,8 +35,12 @@ import enum
 import functools
 import math
 import numbers
+import os
 import re
+import shutil
+import tempfile
 from collections.abc import Callable, Mapping, Sequence
+from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
@@ -55,11 +59,36 @@ def _registry() -> pint.UnitRegistry:
     (a bare number is SI already), so checks that need no unit answer before it loads."""
     import pint
 
-    registry: pint.UnitRegistry = pint.UnitRegistry()
+    registry: pint.UnitRegistry = _cached_registry(pint)
     # The reference page lists inertia in lbm*in^2 and lbm*ft^2; pint spells the
     # avoirdupois pound "lb".
     registry.define("@alias pound = lbm")
     return registry
+
+
+def _cached_registry(pint: Any) -> pint.UnitRegistry:
+    """pint's default registry from its definitions cache (a fifth of the time of parsing them).
+
+    The cache lives in the user's cache directory, one per pint version. It is
+    written once, into a private directory that is then renamed into place, so
+    processes that start together (a sweep's workers) only ever read a whole
+    one. Without a usable cache directory the definitions are parsed as usual.
+    """
+    base = Path(os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache") / "tiremodel"
+    cache = base / f"pint-{pint.__version__}"
+    try:
+        if cache.is_dir():
+            return pint.UnitRegistry(cache_folder=str(cache))
+        base.mkdir(parents=True, exist_ok=True)
+        fresh = Path(tempfile.mkdtemp(prefix=cache.name + ".", dir=base))
+        registry = pint.UnitRegistry(cache_folder=str(fresh))
+        try:
+            os.replace(fresh, cache)
+        except OSError:  # another process put its own in place first: keep that one
+            shutil.rmtree(fresh, ignore_errors=True)
+        return registry
+    except OSError:
+        return pint.UnitRegistry()
 
 
 def __getattr__(name: str) -> Any:
