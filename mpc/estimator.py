@@ -47,7 +47,7 @@ import math
 from dataclasses import dataclass
 
 from tiremodel import GRAVITY, QuarterCar, Tire, VehicleParameters
-from tiremodel.errors import ParameterError
+from tiremodel.errors import ParameterError, positive, require
 
 from .measurement import BeliefPrior, Measurement, MeasurementSpec
 
@@ -211,14 +211,9 @@ class EstimatorConfig:
     min_ratio: float = 0.02
 
     def __post_init__(self) -> None:
-        if not (math.isfinite(self.probe_interval) and self.probe_interval > 0):
-            raise ParameterError("probe_interval", self.probe_interval, "must be > 0 [s]")
-        for name in ("probe_step", "prior_step", "resolution"):
-            v = getattr(self, name)
-            if not (math.isfinite(v) and 0 < v < 1):
-                raise ParameterError(name, v, "must be in (0, 1)")
-        if not (math.isfinite(self.max_static_ratio) and self.max_static_ratio > 1):
-            raise ParameterError("max_static_ratio", self.max_static_ratio, "must be > 1")
+        require(self, ("probe_interval",), positive, "must be > 0 [s]")
+        require(self, ("probe_step", "prior_step", "resolution"), lambda v: 0 < v < 1, "must be in (0, 1)")
+        require(self, ("max_static_ratio",), lambda v: v > 1, "must be > 1")
         if not self.max_mu > self.prior.mu_static:
             raise ParameterError("max_mu", self.max_mu, "must be above initial_mu_static")
 

@@ -25,7 +25,7 @@ from typing import Any
 import numpy as np
 
 from tiremodel import Tire, VehicleParameters
-from tiremodel.errors import ParameterError, ScenarioError
+from tiremodel.errors import ParameterError, ScenarioError, nonnegative, require
 from tiremodel.profiles import Basis, Profile
 from tiremodel.units import Kind, to_si
 
@@ -114,10 +114,8 @@ class MeasurementSpec:
     seed: int = 0
 
     def __post_init__(self) -> None:
-        for name in ("wheel_speed_noise", "vehicle_speed_noise", "acceleration_noise"):
-            v = getattr(self, name)
-            if not (math.isfinite(v) and v >= 0):
-                raise ParameterError(name, v, "must be >= 0 (a standard deviation)")
+        require(self, ("wheel_speed_noise", "vehicle_speed_noise", "acceleration_noise"), nonnegative,
+                "must be >= 0 (a standard deviation)")
         if isinstance(self.seed, bool) or not isinstance(self.seed, int) or self.seed < 0:
             raise ParameterError("seed", self.seed, "must be a whole number >= 0")
 

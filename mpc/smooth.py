@@ -27,7 +27,7 @@ from dataclasses import dataclass
 import casadi as ca
 
 from tiremodel import QuarterCar, Tire, TireParameters, VehicleParameters
-from tiremodel.errors import ParameterError
+from tiremodel.errors import positive, require
 
 __all__ = ["SmoothingWidths", "SmoothQuarterCar"]
 
@@ -55,10 +55,7 @@ class SmoothingWidths:
     decay: float = 0.002
 
     def __post_init__(self) -> None:
-        for name in ("rise", "decay"):
-            value = getattr(self, name)
-            if not (math.isfinite(value) and value > 0):
-                raise ParameterError(name, value, "must be > 0 [m/s]")
+        require(self, ("rise", "decay"), positive, "must be > 0 [m/s]")
 
     @classmethod
     def for_tire(cls, params: TireParameters, rise: float | None = None,

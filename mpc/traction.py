@@ -36,7 +36,7 @@ import casadi as ca
 import numpy as np
 
 from tiremodel import Tire, VehicleParameters
-from tiremodel.errors import ParameterError
+from tiremodel.errors import ParameterError, nonnegative, positive, require
 
 from .smooth import SmoothingWidths, SmoothQuarterCar
 
@@ -92,12 +92,8 @@ class MPCConfig:
     def __post_init__(self) -> None:
         if not (isinstance(self.horizon, int) and 1 <= self.horizon <= 500):
             raise ParameterError("horizon", self.horizon, "must be a whole number from 1 to 500")
-        if not (math.isfinite(self.sample_time) and self.sample_time > 0):
-            raise ParameterError("sample_time", self.sample_time, "must be > 0 [s]")
-        for name in ("weight_tracking", "weight_rate", "weight_slip"):
-            v = getattr(self, name)
-            if not (math.isfinite(v) and v >= 0):
-                raise ParameterError(name, v, "must be >= 0")
+        require(self, ("sample_time",), positive, "must be > 0 [s]")
+        require(self, ("weight_tracking", "weight_rate", "weight_slip"), nonnegative, "must be >= 0")
         if not (0 < self.traction_margin <= 1):
             raise ParameterError("traction_margin", self.traction_margin, "must be in (0, 1]")
         if self.torque_rate_limit is not None and not self.torque_rate_limit > 0:

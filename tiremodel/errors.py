@@ -10,6 +10,8 @@ carries the offending values as fields and renders as one line.
 from __future__ import annotations
 
 import difflib
+import math
+from collections.abc import Callable
 from typing import Any
 
 __all__ = [
@@ -20,6 +22,7 @@ __all__ = [
     "InconsistentStateError",
     "SolverError",
     "RunInterrupted",
+    "require",
 ]
 
 
@@ -144,6 +147,36 @@ def suggest(key: str, allowed: Any) -> str:
     """The tail of an unknown-key message: `` (did you mean 'x'?)`` for a near miss, else the allowed keys."""
     close = difflib.get_close_matches(key, list(allowed), n=1)
     return f" (did you mean {close[0]!r}?)" if close else f"; allowed: {', '.join(allowed)}"
+
+
+def require(obj: Any, names: tuple[str, ...], ok: Callable[[float], bool], rule: str) -> None:
+    """Raise :class:`ParameterError` for the first of ``obj``'s fields ``names`` that is not finite or not ``ok``.
+
+    Parameters
+    ----------
+    obj : object
+        A parameter dataclass, checked in its ``__post_init__``.
+    names : tuple of str
+        The fields, by their (program usage) names.
+    ok : callable
+        value -> whether the rule holds (finiteness is checked first).
+    rule : str
+        The rule in words, for the message (``"must be > 0 [s]"``).
+    """
+    for name in names:
+        value = getattr(obj, name)
+        if not (math.isfinite(value) and ok(value)):
+            raise ParameterError(name, value, rule)
+
+
+def positive(value: float) -> bool:
+    """> 0."""
+    return value > 0
+
+
+def nonnegative(value: float) -> bool:
+    """>= 0."""
+    return value >= 0
 
 
 def spell(value: Any) -> str:

@@ -34,7 +34,7 @@ from dataclasses import dataclass
 import casadi as ca
 import numpy as np
 
-from .errors import ParameterError
+from .errors import nonnegative, positive, require
 from .options import Extrapolation
 from .profiles import Profile
 from .tire import Tire
@@ -87,14 +87,9 @@ class VehicleParameters:
     grade: float = 0.0
 
     def __post_init__(self) -> None:
-        for name in ("mass", "wheel_inertia", "air_density"):
-            value = getattr(self, name)
-            if not (math.isfinite(value) and value > 0):
-                raise ParameterError(name, value, "must be > 0")
-        if not (math.isfinite(self.drag_area) and self.drag_area >= 0):
-            raise ParameterError("drag_area", self.drag_area, "must be >= 0")
-        if not math.isfinite(self.grade):
-            raise ParameterError("grade", self.grade, "must be finite")
+        require(self, ("mass", "wheel_inertia", "air_density"), positive, "must be > 0")
+        require(self, ("drag_area",), nonnegative, "must be >= 0")
+        require(self, ("grade",), lambda v: True, "must be finite")
 
     @property
     def angle(self) -> float:
