@@ -149,7 +149,6 @@ class _Run:
 
     grid: np.ndarray
     Xo: np.ndarray
-    Zo: np.ndarray
     Uo: np.ndarray
     To: np.ndarray
     log: EventLog
@@ -160,12 +159,15 @@ class _Run:
         "integrator_calls": 0, "failed_calls": 0, "crossings": 0, "dips": 0, "location_calls": 0,
         "integrators_built": 0})
 
-    def store(self, X: np.ndarray, Z: np.ndarray, U: np.ndarray, tau: np.ndarray, cols: np.ndarray) -> None:
-        """Append the points ``cols`` of a stretch (states as columns) as output rows."""
+    def store(self, X: np.ndarray, U: np.ndarray, tau: np.ndarray, cols: np.ndarray) -> None:
+        """Append the points ``cols`` of a stretch (states as columns) as output rows.
+
+        A row keeps its state, inputs and segment time; its algebraic states are
+        its closed form, evaluated with the outputs."""
         k = len(cols)
         if k:
             rows = slice(self.row, self.row + k)
-            self.Xo[:, rows], self.Zo[:, rows], self.To[rows] = X[:, cols], Z[:, cols], tau[cols]
+            self.Xo[:, rows], self.To[rows] = X[:, cols], tau[cols]
             self.Uo[:, rows] = U[:, None]
             self.row += k
 
@@ -206,7 +208,7 @@ class HybridSimulator:
         ts, Xs, Zs, Us = ca.SX.sym("t"), ca.SX.sym("X", self.nx), ca.SX.sym("Z", 2), ca.SX.sym("U", self.nu)
         self._output_names = list(model.outputs.name_out()) + ["E_stored"]
         Z_rows = model.z_guess(ts, Xs, Us)
-        self._stacked = ca.Function("stacked_outputs", [ts, Xs, Zs, Us],
+        self._stacked = ca.Function("stacked_outputs", [ts, Xs, Us],
                                     [ca.vertcat(*model.outputs(ts, Xs, Z_rows, Us), model.stored_energy(Xs))])
         tau, P = ca.SX.sym("tau"), ca.SX.sym("P", 2)  # P: segment time at tau = 0 [s], step length [s]
         ode, alg = model.dae(P[0] + P[1] * tau, Xs, Zs, Us)
@@ -382,8 +384,8 @@ class HybridSimulator:
             grid = np.append(grid, t_end)
         n = len(grid)
         # rows as contiguous columns (column-major), as CasADi reads and writes them
-        run = _Run(grid, np.zeros((self.nx, n), order="F"), np.zeros((2, n), order="F"),
-                   np.zeros((self.nu, n), order="F"), np.zeros(n), EventLog(), time.perf_counter())
+        run = _Run(grid, np.zeros((self.nx, n), order="F"), np.zeros((self.nu, n), order="F"), np.zeros(n),
+                   EventLog(), time.perf_counter())
         try:
             self._simulate(run, initial, inputs, t_end, controller, sample_time)
         except (TireModelError, KeyboardInterrupt) as exc:
@@ -450,8 +452,7 @@ class HybridSimulator:
                 # a row at the segment's start shows the state after the input's step (right-continuous)
                 U_row = self._inputs(inputs, ta, X[i_x], held, nudge=False)
                 U_row[-2:] = U[-2:]
-                run.store(X[:, None], self.machine.z(0.0, X, U_row)[:, None], U_row, np.zeros(1),
-                          np.zeros(1, dtype=int))
+                run.store(X[:, None], U_row, np.zeros(1), np.zeros(1, dtype=int))
             end = tb + 1e-12 if s == len(bounds) - 2 else tb - 1e-9
             last = int(np.searchsorted(grid, end, side="right"))
             points, is_row = self._points(grid[run.row:last] - ta, tb - ta)
@@ -491,7 +492,7 @@ class HybridSimulator:
         while i < len(points):
             h = points[i] - pos
             if h <= 1e-13 * max(1.0, abs(pos)):  # a crossing located on a point: the point shows the new state
-                run.store(X[:, None], Z[:, None], U, np.array([pos]), np.flatnonzero(is_row[i:i + 1]))
+                run.store(X[:, None], U, np.array([pos]), np.flatnonzero(is_row[i:i + 1]))
                 i += 1
                 continue
             n = self._equal_steps(points, i, pos, h)
@@ -499,7 +500,7 @@ class HybridSimulator:
             taus = pos + h * np.arange(1, n + 1)
             taus[-1] = points[i + n - 1]
             j, right = self._first_crossed(run, (pos, X, Z), U, taus, xs, zs, self._offsets(log))
-            run.store(xs, zs, U, taus, np.flatnonzero(is_row[i:i + j]))
+            run.store(xs, U, taus, np.flatnonzero(is_row[i:i + j]))
             if j == n:
                 X, Z, pos = xs[:, -1], zs[:, -1], points[i + n - 1]
                 i += n
@@ -722,8 +723,7 @@ class HybridSimulator:
         run.grid = run.grid.copy()
         run.grid[i] = t_stop
         tau = t_stop - run.log.t_segment
-        run.store(X_stop[:, None], self.machine.z(tau, X_stop, U)[:, None], U, np.array([tau]),
-                  np.zeros(1, dtype=int))
+        run.store(X_stop[:, None], U, np.array([tau]), np.zeros(1, dtype=int))
 
     def measure(self, X: np.ndarray, U: np.ndarray) -> dict[str, float]:
         """What a sampled controller can be given: the state by name, ``a_x`` and the current inputs.
@@ -753,14 +753,14 @@ class HybridSimulator:
     def _result(self, run: _Run, success: bool, message: str) -> SimulationResult:
         n = run.row
         names = self.model.state_names
-        Xo, Zo, Uo, To = run.Xo[:, :n], run.Zo[:, :n], run.Uo[:, :n], run.To[:n]
+        Xo, Uo, To = run.Xo[:, :n], run.Uo[:, :n], run.To[:n]
         sig: dict[str, np.ndarray] = {"t": np.asarray(run.grid[:n], dtype=float)}
         table = np.zeros((len(self._output_names), n))
         block = self._output_block()
-        views = [block.arg(i) for i in range(4)]
+        views = [block.arg(i) for i in range(3)]
         for a in range(0, n, _BLOCK):
             b = min(n, a + _BLOCK)
-            for view, arr in zip(views, (To[None, :], Xo, Zo, Uo)):
+            for view, arr in zip(views, (To[None, :], Xo, Uo)):
                 view[:, : b - a] = arr[:, a:b]
                 view[:, b - a:] = arr[:, b - 1:b]  # a short last block repeats its last row
             table[:, a:b] = block.evaluate()[0][:, : b - a]
