@@ -201,8 +201,8 @@ def problems(data: dict[str, Any], outcome: Outcome, allowed: frozenset[str] = f
     res = outcome.result
     if res is not None and len(res):
         found.extend(v.message for v in find_violations(res, params))
-        if outcome.error and res.success:
-            found.append("a partial result attached to an error says success=True")
+        mislabelled = bool(outcome.error) and res.success  # an error's rows must say they are partial
+        found.extend(["a partial result attached to an error says success=True"] * mislabelled)
         for col in ("x", "V_x"):
             bad = np.flatnonzero(~np.isfinite(res.signals[col]))
             if bad.size:

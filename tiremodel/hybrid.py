@@ -259,9 +259,6 @@ class HybridSimulator:
             f = self._buffered[key] = BufferedFunction(mapped)
         return f
 
-    def _offsets(self, log: EventLog) -> np.ndarray:
-        return self.machine.offsets(log)
-
     # -- inputs ---------------------------------------------------------------------------
     def _inputs(self, inputs: Mapping[str, Profile], t_abs: float, x: float, held_torque: float | None,
                 nudge: bool = True) -> np.ndarray:
@@ -499,7 +496,7 @@ class HybridSimulator:
             xs, zs = self._call(run, n, X, Z, U, pos, h)
             taus = pos + h * np.arange(1, n + 1)
             taus[-1] = points[i + n - 1]
-            j, right = self._first_crossed(run, (pos, X, Z), U, taus, xs, zs, self._offsets(log))
+            j, right = self._first_crossed(run, (pos, X, Z), U, taus, xs, zs, self.machine.offsets(log))
             run.store(xs, U, taus, np.flatnonzero(is_row[i:i + j]))
             if j == n:
                 X, Z, pos = xs[:, -1], zs[:, -1], points[i + n - 1]
@@ -603,7 +600,7 @@ class HybridSimulator:
         """
         tol = self.options.guard_tol
         ta, Xa, Za = left
-        gmin, offsets = self._guard_min(1, Xa), self._offsets(run.log)
+        gmin, offsets = self._guard_min(1, Xa), self.machine.offsets(run.log)
 
         def f(X: np.ndarray, tau: float) -> float:
             return float(gmin(tau, X, U, offsets)[0][0, 0]) + tol  # (the rate, its second output, unused)
