@@ -1,0 +1,453 @@
+"""TractionMPC's problem for acados, built from the project's own CasADi expressions, and a law that runs it.
+
+The optimal control problem is the one :class:`mpc.traction.TractionMPC`
+builds for its QP, written in acados's terms:
+
+- state ``x = [V_x, Omega, T_last]`` (the last torque rides along so that the
+  rate term ``(U_k - U_{k-1})/T_ref`` is a stage cost), control ``u = T``,
+  parameters ``p = [N, mu_s, mu_k, demand, T_ref]``;
+- dynamics: the implicit model ``xdot[:2] - ode(x[:2], u, N, M) = 0`` and
+  ``x[2] - u = 0`` (the smooth quarter car's own ``ode``), integrated by IRK
+  with one Gauss-Radau IIA stage, which is implicit Euler: with one stage the
+  stage state is the end state, ``x_{k+1} = x_k + dt*f(x_{k+1}, u_k)``, the
+  defect TractionMPC linearises (checked against its rollout by
+  :func:`check_integrator`);
+- cost (nonlinear least squares, linear residuals, so Gauss-Newton is exact):
+  ``w_t*((u - demand)/T_ref)^2 + w_r*((u - T_last)/T_ref)^2 +
+  1e-3*w_s*(v_s(x)/v_band)^2`` on every stage and the slip term on the end
+  state; acados scales stage costs (and their slack penalties) by the step
+  ``dt`` and not the terminal one, which is compensated (the objective is
+  exactly twice TractionMPC's);
+- the soft slip rows ``|v_s(x_k)| <= v_band`` with the quadratic penalty
+  ``w_s*(E/v_traction_threshold)^2`` on their slack, as TractionMPC's ``E``;
+- the torque bounds ``lo <= u <= hi`` (``TractionMPC.torque_bounds``) as
+  bounds on ``u``, set at every stage each sample (as affine ``h`` rows with a
+  parameter and a 1e9 open side they stalled HPIPM and the SQP); with a rate
+  limit, ``|u - T_last| <= rate*dt`` as an ``h`` row.
+
+The law wraps the solver as TractionMPC wraps its QP: the same bounds, the
+same recovery move of a slipping tire, the same fallback to the shifted plan
+on a failed solve.
+"""
+
+from __future__ import annotations
+
+import ctypes
+import hashlib
+import math
+import os
+from dataclasses import dataclass
+from pathlib import Path
+
+import casadi as ca
+import numpy as np
+
+from mpc.traction import TractionMPC
+from tiremodel.fastcall import BufferedFunction
+
+__all__ = ["AcadosConfig", "AcadosLaw", "CONFIGS", "build_ocp_solver", "check_integrator"]
+
+
+@dataclass(frozen=True)
+class AcadosConfig:
+    """One acados configuration: the NLP scheme and the QP solver."""
+
+    name: str
+    qp_solver: str
+    cond_N: int | None = None      # partial condensing's horizon (None: acados's default, the full horizon)
+    hpipm_mode: str = "BALANCE"
+    nlp_solver: str = "SQP_RTI"
+    max_iter: int = 1              # SQP iterations (SQP only)
+    tol: float | None = None       # SQP and QP tolerances (None: acados's defaults)
+    qp_iter_max: int = 50
+    warm_start: int = 1
+    newton_iter: int = 3           # the IRK's Newton iterations per step (acados's default)
+    discrete: bool = False         # the implicit Euler step as DISCRETE dynamics (CasADi's fast_newton) instead of IRK
+    rollout: bool = False          # start each RTI from TractionMPC's rollout of the shifted torques (its scheme)
+
+
+CONFIGS = (
+    AcadosConfig("rti_fc_hpipm", "FULL_CONDENSING_HPIPM", discrete=True),
+    AcadosConfig("rti_fc_hpipm_speed", "FULL_CONDENSING_HPIPM", hpipm_mode="SPEED", discrete=True),
+    AcadosConfig("rti_pc_hpipm", "PARTIAL_CONDENSING_HPIPM", discrete=True),
+    AcadosConfig("rti_fc_qpoases", "FULL_CONDENSING_QPOASES", discrete=True),
+    AcadosConfig("rti_fc_hpipm_roll", "FULL_CONDENSING_HPIPM", discrete=True, rollout=True),
+    AcadosConfig("rti_pc_hpipm_roll", "PARTIAL_CONDENSING_HPIPM", discrete=True, rollout=True),
+    AcadosConfig("rti_fc_qpoases_roll", "FULL_CONDENSING_QPOASES", discrete=True, rollout=True),
+    AcadosConfig("rti_fc_hpipm_speed_irk", "FULL_CONDENSING_HPIPM", hpipm_mode="SPEED"),
+)
+"""The configurations run: the QP solvers the wheel's libacados has (HPIPM and qpOASES; no DAQP, OSQP or
+qpDUNES), on the implicit Euler step as DISCRETE dynamics; and acados's own IRK (one Gauss-Radau IIA stage,
+3 or 10 Newton iterations) with its fastest QP."""
+
+
+def _problem(ctl: TractionMPC, discrete: bool = False):
+    """The acados model, cost and constraint expressions of ``ctl``'s problem.
+
+    With ``discrete`` the dynamics are the implicit Euler step itself, solved
+    by CasADi's ``fast_newton`` from the start of the step (the rollout's
+    Newton, in the one rootfinder CasADi generates C for), for acados's
+    ``DISCRETE`` dynamics; ``f_impl`` is then that explicit next state (MX).
+    """
+    cfg = ctl.config
+    model = ctl.model
+    sym = ca.MX.sym if discrete else ca.SX.sym
+    x, xdot, u, p = sym("x", 3), sym("xdot", 3), sym("u", 1), sym("p", 5)
+    N, M, demand, T_ref = p[0], p[1:3], p[3], p[4]
+    if discrete:
+        Xn, Xp, Un, Nn, Mn = (ca.SX.sym(n, k) for n, k in (("X_next", 2), ("X_prev", 2), ("U", 1), ("N", 1),
+                                                             ("M", 2)))
+        residual = ca.Function("implicit_euler", [Xn, Xp, Un, Nn, Mn],
+                               [Xn - Xp - cfg.sample_time * model.ode(Xn, Un, Nn, Mn)])
+        step = ca.rootfinder("implicit_euler_step", "fast_newton", residual)
+        dyn = ca.vertcat(step(x[:2], x[:2], u, N, M), u)
+    else:
+        dyn = ca.vertcat(xdot[:2] - model.ode(x[:2], u, N, M), x[2] - u)
+    v_s = model.slip_velocity(x[:2])
+    y = ca.vertcat((u - demand) / T_ref, (u - x[2]) / T_ref, v_s / ctl.v_band)
+    h = [v_s]
+    lh, uh = [-ctl.v_band], [ctl.v_band]
+    if cfg.torque_rate_limit:
+        rate = cfg.torque_rate_limit * cfg.sample_time
+        h.append(u - x[2])
+        lh.append(-rate)
+        uh.append(rate)
+    return x, xdot, u, p, dyn, y, v_s, ca.vertcat(*h), np.array(lh), np.array(uh)
+
+
+def build_ocp_solver(ctl: TractionMPC, config: AcadosConfig, build_root: Path, verbose: bool = False,
+                     salt: str = ""):
+    """Generate, compile and load acados's solver of ``ctl``'s problem; cached by a hash of the problem and ``salt``.
+
+    A solver object serves one closed-loop run: reused for a second run (even
+    after ``reset()``), or created twice from one library, it gave wrong
+    torques (ice_onto_dry after launch_snow, the same problem: no
+    acceleration at all). ``salt`` (the scenario and the repeat) gives each
+    run its own library.
+    """
+    from acados_template import AcadosModel, AcadosOcp, AcadosOcpSolver
+
+    cfg = ctl.config
+    x, xdot, u, p, f_impl, y, v_s, h, lh, uh = _problem(ctl, config.discrete)
+    H, dt = cfg.horizon, cfg.sample_time
+    v_tt = ctl.tire.params.v_traction_threshold
+    # acados's 0.5*||y||_W^2 and 0.5*Z*s^2, scaled by dt on the stages (not at the end): 2/dt for
+    # exactly twice TractionMPC's objective, so that acados's absolute tolerances see its magnitudes
+    W = 2.0 / dt * np.diag([cfg.weight_tracking, cfg.weight_rate, 1e-3 * cfg.weight_slip])
+    Z = 2.0 / dt * cfg.weight_slip / v_tt**2
+    key = hashlib.sha256(repr((str(f_impl), str(y), str(h), lh.tolist(), uh.tolist(), W.tolist(), Z, H, dt,
+                               config, salt)).encode()).hexdigest()[:12]
+    name = f"tm_{key}"
+    if name in _LOADED:  # one solver object per library: a second one created from the same .so corrupts the first
+        return _LOADED[name]
+    folder = build_root / name
+    json_file = folder / f"{name}.json"
+
+    model = AcadosModel()
+    model.name = name
+    model.x, model.u, model.p = x, u, p
+    if config.discrete:
+        model.disc_dyn_expr = f_impl
+    else:
+        model.xdot = xdot
+        model.f_impl_expr = f_impl
+    model.cost_y_expr = y
+    model.cost_y_expr_e = v_s / ctl.v_band
+    model.con_h_expr = h
+    model.con_h_expr_e = v_s
+
+    ocp = AcadosOcp()
+    ocp.model = model
+    ocp.dims.N = H
+    ocp.parameter_values = np.array([1.0, 1.0, 1.0, 0.0, 1.0])
+    ocp.cost.cost_type = "NONLINEAR_LS"
+    ocp.cost.cost_type_e = "NONLINEAR_LS"
+    ocp.cost.W = W
+    ocp.cost.W_e = dt * W[2:, 2:]
+    ocp.cost.yref = np.zeros(3)
+    ocp.cost.yref_e = np.zeros(1)
+    ocp.constraints.x0 = np.zeros(3)
+    ocp.constraints.idxbu = np.array([0])
+    ocp.constraints.lbu, ocp.constraints.ubu = np.array([-1.0]), np.array([1.0])
+    ocp.constraints.lh, ocp.constraints.uh = lh, uh
+    ocp.constraints.idxsh = np.array([0])
+    ocp.constraints.lh_e, ocp.constraints.uh_e = np.array([-ctl.v_band]), np.array([ctl.v_band])
+    ocp.constraints.idxsh_e = np.array([0])
+    ocp.cost.Zl = ocp.cost.Zu = np.array([Z])
+    ocp.cost.zl = ocp.cost.zu = np.zeros(1)
+    ocp.cost.Zl_e = ocp.cost.Zu_e = np.array([dt * Z])
+    ocp.cost.zl_e = ocp.cost.zu_e = np.zeros(1)
+
+    so = ocp.solver_options
+    so.tf = H * dt
+    if config.discrete:
+        so.integrator_type = "DISCRETE"
+    else:
+        so.integrator_type = "IRK"
+        so.collocation_type = "GAUSS_RADAU_IIA"
+        so.sim_method_num_stages = 1
+        so.sim_method_num_steps = 1
+        so.sim_method_newton_iter = config.newton_iter
+    so.hessian_approx = "GAUSS_NEWTON"
+    so.nlp_solver_type = config.nlp_solver
+    so.nlp_solver_max_iter = config.max_iter
+    so.qp_solver = config.qp_solver
+    if config.cond_N is not None:
+        so.qp_solver_cond_N = config.cond_N
+    so.hpipm_mode = config.hpipm_mode
+    so.qp_solver_iter_max = config.qp_iter_max
+    so.qp_solver_warm_start = config.warm_start
+    so.print_level = 0
+    if config.tol is not None:
+        so.nlp_solver_tol_stat = so.nlp_solver_tol_eq = so.nlp_solver_tol_ineq = so.nlp_solver_tol_comp = config.tol
+        so.qp_solver_tol_stat = so.qp_solver_tol_eq = so.qp_solver_tol_ineq = so.qp_solver_tol_comp = config.tol
+    ocp.code_export_directory = str(folder / "c_generated_code")
+
+    library = folder / "c_generated_code" / f"libacados_ocp_solver_{name}.so"
+    cwd = os.getcwd()
+    folder.mkdir(parents=True, exist_ok=True)
+    os.chdir(folder)  # acados_template writes some files into the working directory
+    try:
+        fresh = not library.exists()
+        solver = AcadosOcpSolver(ocp, json_file=str(json_file), build=fresh, generate=fresh, verbose=verbose)
+    finally:
+        os.chdir(cwd)
+    _LOADED[name] = solver
+    return solver
+
+
+_LOADED: dict[str, object] = {}
+
+
+class _Direct:
+    """acados's C interface bound once through ctypes (what its Python wrapper rebinds on every call)."""
+
+    def __init__(self, solver) -> None:
+        lib, name = solver.shared_lib, solver.model_name
+        vp, ci, cp, dp = ctypes.c_void_p, ctypes.c_int, ctypes.c_char_p, ctypes.POINTER(ctypes.c_double)
+        self.capsule = solver.capsule
+        self.cfg, self.dims, self.nin, self.nout = solver.nlp_config, solver.nlp_dims, solver.nlp_in, solver.nlp_out
+        self.update_params = getattr(lib, f"{name}_acados_update_params")
+        self.update_params.argtypes, self.update_params.restype = [vp, ci, dp, ci], ci
+        self.solve = getattr(lib, f"{name}_acados_solve")
+        self.solve.argtypes, self.solve.restype = [vp], ci
+        self.constraints_set = lib.ocp_nlp_constraints_model_set
+        self.constraints_set.argtypes = [vp, vp, vp, ci, cp, vp]
+        self.out_get = lib.ocp_nlp_out_get
+        self.out_get.argtypes = [vp, vp, vp, ci, cp, vp]
+        self.out_set = lib.ocp_nlp_out_set
+        self.out_set.argtypes = [vp, vp, vp, ci, cp, vp]
+
+
+class AcadosLaw:
+    """acados's RTI as a control law with TractionMPC's signature, around TractionMPC's bounds and recovery.
+
+    Parameters
+    ----------
+    ctl : TractionMPC
+        The scenario's controller: its problem is the one solved; its
+        ``torque_bounds`` and ``recovery_torque`` are called as its own
+        ``__call__`` calls them.
+    solver : acados_template.AcadosOcpSolver
+    shift : bool
+        Shift the previous solution one stage before each solve (as
+        TractionMPC does); False keeps acados's previous iterate.
+    rollout : bool
+        Replace the states of that iterate by TractionMPC's rollout of its
+        torques (clipped to the bounds) from the measured state, as
+        TractionMPC linearises: a consistent trajectory, no shooting gaps.
+    """
+
+    def __init__(self, ctl: TractionMPC, solver, shift: bool = True, rollout: bool = False) -> None:
+        self.ctl = ctl
+        self.solver = solver
+        self.shift = shift
+        self.rollout = BufferedFunction(ctl._rollout) if rollout else None
+        self.c = _Direct(solver)
+        H = ctl.config.horizon
+        self.H = H
+        self._p = np.zeros(5)
+        self._lo, self._hi = np.zeros(1), np.zeros(1)
+        self._x0 = np.zeros(3)
+        self._X = np.zeros((H + 1, 3))
+        self._U = np.zeros((H, 1))
+        self._one = np.zeros(1)
+        self._T_prev = 0.0
+        self._have_plan = False
+        self.records: list[tuple[float, str, float, float, int]] = []  # t, status, torque, solver time ms, qp iter
+        self.failures: list[tuple[float, str, tuple[float, float]]] = []
+
+    def _ptr(self, a: np.ndarray) -> ctypes.c_void_p:
+        return ctypes.c_void_p(a.ctypes.data)
+
+    def _shift(self) -> None:
+        c, H = self.c, self.H
+        for k in range(H + 1):
+            c.out_get(c.cfg, c.dims, c.nout, k, b"x", self._ptr(self._X[k]))
+        for k in range(H):
+            c.out_get(c.cfg, c.dims, c.nout, k, b"u", self._ptr(self._U[k]))
+        X = np.vstack([self._X[1:], self._X[-1:]])
+        U = np.vstack([self._U[1:], self._U[-1:]])
+        for k in range(H + 1):
+            c.out_set(c.cfg, c.dims, c.nout, k, b"x", self._ptr(np.ascontiguousarray(X[k])))
+        for k in range(H):
+            c.out_set(c.cfg, c.dims, c.nout, k, b"u", self._ptr(np.ascontiguousarray(U[k])))
+
+    def _roll(self, lo: float, hi: float, N: float, M: tuple[float, float]) -> None:
+        c, H = self.c, self.H
+        for k in range(H):
+            c.out_get(c.cfg, c.dims, c.nout, k, b"u", self._ptr(self._U[k]))
+        U = np.clip(self._U[:, 0], lo, hi)
+        X = self.rollout(self._x0[:2], U, N, M)[0]
+        if not np.all(np.isfinite(X)):
+            return
+        c.out_set(c.cfg, c.dims, c.nout, 0, b"x", self._ptr(self._x0))
+        state = np.zeros(3)
+        for k in range(H):
+            self._one[0] = U[k]
+            c.out_set(c.cfg, c.dims, c.nout, k, b"u", self._ptr(self._one))
+            state[:2], state[2] = X[:, k], U[k]
+            c.out_set(c.cfg, c.dims, c.nout, k + 1, b"x", self._ptr(state))
+
+    def __call__(self, t: float, *, V_x: float, Omega: float, demand: float, N: float,
+                 M: tuple[float, float] = (0.0, 0.0), slipping: bool = False) -> float:
+        ctl, c = self.ctl, self.c
+        if not all(math.isfinite(v) for v in (V_x, Omega, demand, N, *M)):
+            return self._fail(t, "non-finite measurement", V_x, Omega, 0.0, 0.0)
+        lo, hi = ctl.torque_bounds(V_x, demand, N, M)
+        if slipping and abs(float(ctl.tire.slip(V_x, Omega)[1])) > ctl.tire.params.v_traction_threshold:
+            T_rec = ctl.recovery_torque(V_x, Omega, N, M)
+            if math.isfinite(T_rec):
+                torque = min(max(T_rec, lo), hi)
+                self._T_prev = torque
+                self.records.append((t, "recovery", torque, 0.0, 0))
+                return torque
+        mu_s = float(ctl.tire.friction_coefficients(0.0, list(M))[0])
+        p = ctl.tire.params
+        T_ref = max(mu_s * max(N, p.F_vertical_threshold) * p.tire_radius, 1.0)
+        self._p[:] = (N, M[0], M[1], demand, T_ref)
+        self._lo[0], self._hi[0] = lo, hi
+        T_prev = min(max(self._T_prev, lo), hi)
+        self._x0[:] = (V_x, Omega, T_prev)
+        if self.shift and self._have_plan:
+            self._shift()
+        if self.rollout is not None and self._have_plan:
+            self._roll(lo, hi, N, M)
+        for k in range(self.H + 1):
+            c.update_params(c.capsule, k, self._p.ctypes.data_as(ctypes.POINTER(ctypes.c_double)), 5)
+        lo_p, hi_p = self._ptr(self._lo), self._ptr(self._hi)
+        for k in range(self.H):
+            c.constraints_set(c.cfg, c.dims, c.nin, k, b"lbu", lo_p)
+            c.constraints_set(c.cfg, c.dims, c.nin, k, b"ubu", hi_p)
+        x0 = self._ptr(self._x0)
+        c.constraints_set(c.cfg, c.dims, c.nin, 0, b"lbx", x0)
+        c.constraints_set(c.cfg, c.dims, c.nin, 0, b"ubx", x0)
+        if not self._have_plan:  # a cold start from the measured state, torques at the previous one
+            for k in range(self.H + 1):
+                c.out_set(c.cfg, c.dims, c.nout, k, b"x", x0)
+            self._one[0] = T_prev
+            for k in range(self.H):
+                c.out_set(c.cfg, c.dims, c.nout, k, b"u", self._ptr(self._one))
+        status = c.solve(c.capsule)
+        c.out_get(c.cfg, c.dims, c.nout, 0, b"u", self._ptr(self._one))
+        torque = float(self._one[0])
+        if status not in (0, 2) or not math.isfinite(torque):
+            return self._fail(t, f"acados status {status}", V_x, Omega, lo, hi)
+        self._have_plan = True
+        torque = min(max(torque, lo), hi)
+        self._T_prev = torque
+        self.records.append((t, "success", torque, 0.0, 0))
+        return torque
+
+    def _fail(self, t: float, status: str, V_x: float, Omega: float, lo: float, hi: float) -> float:
+        self.failures.append((t, status, (V_x, Omega)))
+        torque = min(max(0.0, lo), hi)
+        if self._have_plan:  # the shifted plan: the previous solution's second torque
+            c = self.c
+            c.out_get(c.cfg, c.dims, c.nout, 1, b"u", self._ptr(self._one))
+            if math.isfinite(self._one[0]):
+                torque = min(max(float(self._one[0]), lo), hi)
+        self._T_prev = torque
+        self.records.append((t, status, torque, 0.0, 0))
+        return torque
+
+    def solve_stats(self) -> tuple[float, int]:
+        """acados's own time of the last solve [ms] and its QP iterations."""
+        s = self.solver
+        it = np.atleast_1d(s.get_stats("qp_iter"))
+        return float(s.get_stats("time_tot")) * 1e3, int(np.sum(it))
+
+
+def check_integrator(ctl: TractionMPC, solver_dir: Path, samples: int = 100, seed: int = 0,
+                     slipping: bool = False) -> dict[str, float]:
+    """acados's IRK (1 stage Gauss-Radau IIA, 20 Newton iterations) step against TractionMPC's implicit Euler.
+
+    One step from random states and torques, acados's AcadosSimSolver on the
+    model of :func:`build_ocp_solver` against one step of ``ctl._rollout``
+    (CasADi's ``newton`` to its tolerance). States in traction (|v_s| within
+    the slip band, torque within ``torque_bounds``), or with ``slipping``
+    from 2 to 40 cm/s of slip and any torque up to 2000 N*m. Returns the
+    largest relative difference where both converged (implicit-Euler residual
+    under 1e-8), and how many samples each converged on.
+    """
+    from acados_template import AcadosModel, AcadosSim, AcadosSimSolver
+
+    x, xdot, u, p, f_impl, *_ = _problem(ctl)
+    model = AcadosModel()
+    model.name = "tm_sim_" + hashlib.sha256(str(f_impl).encode()).hexdigest()[:10]
+    model.x, model.xdot, model.u, model.p, model.f_impl_expr = x, xdot, u, p, f_impl
+    sim = AcadosSim()
+    sim.model = model
+    sim.parameter_values = np.zeros(5)
+    dt = ctl.config.sample_time
+    sim.solver_options.T = dt
+    sim.solver_options.integrator_type = "IRK"
+    sim.solver_options.collocation_type = "GAUSS_RADAU_IIA"
+    sim.solver_options.num_stages = 1
+    sim.solver_options.num_steps = 1
+    sim.solver_options.newton_iter = 20
+    folder = solver_dir / model.name
+    sim.code_export_directory = str(folder / "c_generated_code")
+    cwd = os.getcwd()
+    folder.mkdir(parents=True, exist_ok=True)
+    os.chdir(folder)
+    try:
+        sim_solver = AcadosSimSolver(sim, json_file=f"{model.name}.json", verbose=False)
+    finally:
+        os.chdir(cwd)
+    rng = np.random.default_rng(seed)
+    r = ctl.tire.params.tire_radius
+    N = ctl.vehicle.default_normal_force
+    worst, both, ours_ok, acados_ok = 0.0, 0, 0, 0
+
+    def residual(x_next, x_prev, T, M):
+        return float(np.max(np.abs(x_next - x_prev - dt * np.asarray(ctl.model.ode(x_next, T, N, M)).ravel())))
+
+    for _ in range(samples):
+        V = rng.uniform(1.0, 30.0)
+        mu = rng.uniform(0.1, 1.0)
+        M = [mu, 0.8 * mu]
+        if slipping:
+            v_s = rng.choice([-1.0, 1.0]) * rng.uniform(0.02, 0.4)
+            T = rng.uniform(-2000.0, 2000.0)
+        else:
+            v_s = rng.uniform(-ctl.v_band, ctl.v_band)
+            lo, hi = ctl.torque_bounds(V, -1e5 if rng.random() < 0.5 else 1e5, N, tuple(M))
+            T = rng.uniform(lo, hi)
+        x_prev = np.array([V, (V + v_s) / r])
+        sim_solver.set("x", np.r_[x_prev, 0.0])
+        sim_solver.set("xdot", np.zeros(3))  # Newton from the start of the step, as the rollout's
+        sim_solver.set("u", np.array([T]))
+        sim_solver.set("p", np.array([N, M[0], M[1], 0.0, 1.0]))
+        sim_solver.solve()
+        x_next = np.asarray(sim_solver.get("x"))
+        ref = np.asarray(ctl._rollout(x_prev, [T] * ctl.config.horizon, N, M))[:, 0]
+        ok_ref = residual(ref, x_prev, T, M) < 1e-8
+        ok_acados = residual(x_next[:2], x_prev, T, M) < 1e-8 and abs(x_next[2] - T) <= 1e-9 * max(1.0, abs(T))
+        ours_ok += ok_ref
+        acados_ok += ok_acados
+        if ok_ref and ok_acados:
+            both += 1
+            worst = max(worst, float(np.max(np.abs(x_next[:2] - ref) / np.maximum(1.0, np.abs(ref)))))
+    return {"samples": samples, "casadi_newton_converged": ours_ok, "acados_irk_converged": acados_ok,
+            "both": both, "max_rel_diff": worst}
