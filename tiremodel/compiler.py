@@ -28,10 +28,11 @@ import casadi as ca
 
 from .errors import TireModelError
 
-__all__ = ["CompilerError", "CompiledLibrary", "cache_dir", "compile_library", "generate_c"]
+__all__ = ["CompilerError", "CompiledLibrary", "cache_dir", "compile_library", "compile_source", "generate_c"]
 
-FLAGS: tuple[str, ...] = ("-O2", "-fPIC", "-shared")
-"""The compiler flags of every library (plus ``-lm``)."""
+FLAGS: tuple[str, ...] = ("-O2", "-ffp-contract=off", "-fPIC", "-shared")
+"""The compiler flags of every library (plus ``-lm``): no fused multiply-add, so that compiled code rounds as
+CasADi's virtual machine does."""
 
 
 class CompilerError(TireModelError, RuntimeError):
@@ -112,10 +113,19 @@ def compile_library(name: str, functions: Sequence[ca.Function], *, extra_source
     CompilerError
         No compiler, or compilation failed.
     """
-    cc = compiler()
     with tempfile.TemporaryDirectory(prefix="tiremodel-gen-") as tmp:
-        src = generate_c(functions, name, Path(tmp))
-        code = src.read_text()
+        code = generate_c(functions, name, Path(tmp)).read_text()
+    return compile_source(name, code, extra_sources=extra_sources, extra_flags=extra_flags)
+
+
+def compile_source(name: str, code: str, *, extra_sources: Sequence[str] = (),
+                   extra_flags: Sequence[str] = ()) -> CompiledLibrary:
+    """The shared library of the C source ``code`` (and ``extra_sources``), from the cache or built.
+
+    The parameters and errors are :func:`compile_library`'s; ``code`` is one
+    C translation unit, as text.
+    """
+    cc = compiler()
     flags = (*FLAGS, *extra_flags)
     digest = hashlib.sha256("\0".join([ca.__version__, cc, *flags, code, *extra_sources]).encode()).hexdigest()[:24]
     where = cache_dir() / f"{name}-{digest}"
