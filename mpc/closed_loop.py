@@ -9,6 +9,7 @@ controller's summary (``RESULT.controller.json``).
 
 from __future__ import annotations
 
+import enum
 from collections.abc import Callable, Mapping
 from dataclasses import replace
 from typing import Any
@@ -29,7 +30,8 @@ from .measurement import ROAD_KEYS, Road, Sensors, parse_measurement, parse_road
 from .smooth import SmoothingWidths
 from .traction import MPCConfig, TractionMPC
 
-__all__ = ["CONTROLLER_KEYS", "ClosedLoop", "build_controller", "simulate_closed_loop", "summarize"]
+__all__ = ["CONTROLLER_KEYS", "ClosedLoop", "Implementation", "build_controller", "build_step",
+           "simulate_closed_loop", "summarize"]
 
 CONTROLLER_KEYS: dict[str, dict[str, Kind | type]] = {
     "mpc": {
@@ -37,7 +39,7 @@ CONTROLLER_KEYS: dict[str, dict[str, Kind | type]] = {
         "weight_rate": Kind.DIMENSIONLESS, "weight_slip": Kind.DIMENSIONLESS,
         "traction_margin": Kind.DIMENSIONLESS, "torque_rate_limit": Kind.TORQUE_RATE,
         "smoothing_rise": Kind.VELOCITY, "smoothing_decay": Kind.VELOCITY, "qp_solver": str, "iterations": int,
-        "max_solve_time": Kind.TIME, **ROAD_KEYS,
+        "max_solve_time": Kind.TIME, "max_qp_iterations": int, "implementation": str, **ROAD_KEYS,
     },
     "pi": {
         "type": str, "sample_time": Kind.TIME, "dump_fraction": Kind.DIMENSIONLESS,
@@ -46,6 +48,23 @@ CONTROLLER_KEYS: dict[str, dict[str, Kind | type]] = {
     },
 }
 """The keys each controller type takes in ``[controller]``, with the kind of their values."""
+
+
+class Implementation(enum.Enum):
+    """How the MPC's control step runs (``[controller] implementation``)."""
+
+    PYTHON = "python"
+    """The reference: the step's CasADi functions on CasADi's virtual machine, the iterations in Python."""
+    COMPILED = "compiled"
+    """The same functions and iterations generated to C, compiled once (cached), one call per sample."""
+
+    @classmethod
+    def parse(cls, value: Any) -> Implementation:
+        """``"python"`` or ``"compiled"``."""
+        for member in cls:
+            if isinstance(value, str) and value.strip().lower() == member.value:
+                return member
+        raise ParameterError("implementation", value, "must be \"python\" or \"compiled\"")
 
 
 class ClosedLoop:
@@ -92,15 +111,30 @@ class ClosedLoop:
                                       slipping=state.slipping))
         return self._torque
 
+    @property
+    def breakaways(self) -> int:
+        """Breakaways the estimator has seen (0 for the known road)."""
+        return 0 if self.estimator is None else int(self.estimator.breakaways)
+
+    @property
+    def known_road(self) -> bool:
+        """Whether the controller is handed the road (the oracle)."""
+        return self.estimator is None
+
     def belief_columns(self, t: np.ndarray) -> dict[str, np.ndarray]:
         """``mu_s_est``, ``mu_k_est`` at the rows ``t``: the belief of the last sample at or before each."""
-        times = np.array([b[0] for b in self.beliefs])
-        idx = np.clip(np.searchsorted(times, np.asarray(t) + 1e-9, side="right") - 1, 0, len(times) - 1)
-        return {"mu_s_est": np.array([b[1].mu_s for b in self.beliefs])[idx],
-                "mu_k_est": np.array([b[1].mu_k for b in self.beliefs])[idx]}
+        return belief_columns(self.beliefs, t)
 
 
-def build_controller(scn: Scenario) -> tuple[ClosedLoop, Any, float, str]:
+def belief_columns(beliefs: list[tuple[float, Belief]], t: np.ndarray) -> dict[str, np.ndarray]:
+    """``mu_s_est``, ``mu_k_est`` at the rows ``t``: the belief of the last sample at or before each."""
+    times = np.array([b[0] for b in beliefs])
+    idx = np.clip(np.searchsorted(times, np.asarray(t) + 1e-9, side="right") - 1, 0, len(times) - 1)
+    return {"mu_s_est": np.array([b[1].mu_s for b in beliefs])[idx],
+            "mu_k_est": np.array([b[1].mu_k for b in beliefs])[idx]}
+
+
+def build_controller(scn: Scenario) -> tuple[Any, Any, float, str]:
     """The scenario's closed loop, its controller, its sample time [s] and a line describing its design.
 
     Raises
@@ -130,11 +164,13 @@ def build_controller(scn: Scenario) -> tuple[ClosedLoop, Any, float, str]:
                 weight_slip=cfg.get("weight_slip", 1.0), traction_margin=cfg.get("traction_margin", 0.99),
                 torque_rate_limit=cfg.get("torque_rate_limit"), widths=widths,
                 qp_solver=cfg.get("qp_solver", "qrqp"), iterations=cfg.get("iterations", 1),
-                max_solve_time=cfg.get("max_solve_time"),
+                max_solve_time=cfg.get("max_solve_time"), max_qp_iterations=cfg.get("max_qp_iterations", 50),
             )
+            implementation = Implementation.parse(cfg.get("implementation", Implementation.PYTHON.value))
             ctl: Any = TractionMPC(own, scn.vehicle, config)
             design = f"MPC: horizon {config.horizon}, sample {sample_time * 1e3:g} ms, " \
-                     f"traction margin {config.traction_margin:g}, QP {config.qp_solver}, road {road.value}"
+                     f"traction margin {config.traction_margin:g}, QP {config.qp_solver} (at most " \
+                     f"{config.max_qp_iterations} iterations), road {road.value}, {implementation.value}"
         else:
             cycle = CycleConfig(cfg.get("dump_fraction", 0.5), cfg.get("reapply_fraction", 0.9),
                                 cfg.get("reapply_rate", 0.5), cfg.get("ramp_doubling", 0.1))
@@ -146,9 +182,39 @@ def build_controller(scn: Scenario) -> tuple[ClosedLoop, Any, float, str]:
         raise ScenarioError(f"controller.{exc.name}: {exc.value!r} {exc.rule}", scn.file,
                             f"controller.{exc.name}") from None
     sensors = Sensors(plant_tire, scn.vehicle, scn.inputs, spec, road)
-    loop = ClosedLoop(ctl, sensors, observer, estimator,
-                      headroom=ctl.config.traction_margin if ctype == "mpc" else 1.0)
+    headroom = ctl.config.traction_margin if ctype == "mpc" else 1.0
+    if ctype == "mpc" and implementation is Implementation.COMPILED:
+        from .compiled import CompiledLoop, ControlStep
+
+        try:
+            compiled = CompiledLoop(ControlStep(observer, estimator, ctl, headroom), sensors)
+        except TireModelError as exc:
+            raise ScenarioError(f"controller.implementation = \"compiled\": {exc}", scn.file,
+                                "controller.implementation") from None
+        return compiled, compiled, sample_time, design
+    loop = ClosedLoop(ctl, sensors, observer, estimator, headroom=headroom)
     return loop, ctl, sample_time, design
+
+
+def build_step(scn: Scenario, name: str = "tiremodel_mpc") -> tuple[Any, str]:
+    """The scenario's MPC control step as fused CasADi functions (:class:`mpc.compiled.ControlStep`) and its design.
+
+    Raises
+    ------
+    ScenarioError
+        The scenario has no MPC controller, or its ``[controller]`` cannot be compiled.
+    """
+    from .compiled import ControlStep
+
+    if scn.controller_type != "mpc":
+        raise ScenarioError(f"controller.type: the C export is of the MPC (type = \"mpc\"), not "
+                            f"{scn.controller_type!r}", scn.file, "controller.type")
+    python = replace(scn, controller={**scn.controller, "implementation": Implementation.PYTHON.value})
+    loop, ctl, _, design = build_controller(python)
+    try:
+        return ControlStep(loop.observer, loop.estimator, ctl, loop.headroom, name), design
+    except TireModelError as exc:
+        raise ScenarioError(str(exc), scn.file) from None
 
 
 def summarize(ctype: str, controller: Any) -> dict[str, Any]:
@@ -163,6 +229,8 @@ def summarize(ctype: str, controller: Any) -> dict[str, Any]:
                           "max": float(np.max(times))},
         # the solver's QP iterations per step, named apart from [controller] iterations (real-time iterations)
         "qp_iterations": {"median": float(np.median(iters)), "max": int(np.max(iters))},
+        # samples whose QP was cut at max_qp_iterations (the shifted plan was applied)
+        "capped": sum(bool(getattr(r, "capped", False)) for r in controller.records),
         "failure_log": [{"t": t, "status": s, "V_x": v, "Omega": w} for t, s, (v, w) in controller.failures[:20]],
     }
 
@@ -191,28 +259,28 @@ def simulate_closed_loop(scn: Scenario) -> tuple[SimulationResult, dict[str, Any
     except TireModelError as err:
         # a failed run keeps what the controller did up to it: the belief columns and the summary
         partial = getattr(err, "partial_result", None)
-        if partial is not None and loop.estimator is not None and loop.beliefs:
+        if partial is not None and not loop.known_road and loop.beliefs:
             _add_belief(partial, loop)
         err.controller_summary = _summary(scn, controller, loop, design, sample_time)  # type: ignore[attr-defined]
         raise
-    if loop.estimator is not None and loop.beliefs:
+    if not loop.known_road and loop.beliefs:
         _add_belief(result, loop)
     return result, _summary(scn, controller, loop, design, sample_time)
 
 
-def _summary(scn: Scenario, controller: Any, loop: ClosedLoop, design: Any, sample_time: float) -> dict[str, Any]:
+def _summary(scn: Scenario, controller: Any, loop: Any, design: Any, sample_time: float) -> dict[str, Any]:
     """The controller summary: solve times and statuses, the design, what the controller knew of the road."""
     summary = summarize(scn.controller_type, controller)
     summary["design"] = design
     summary["sample_time_s"] = sample_time
-    summary["road"] = Road.KNOWN.value if loop.estimator is None else Road.ESTIMATED.value
-    if loop.estimator is not None and loop.beliefs:
+    summary["road"] = Road.KNOWN.value if loop.known_road else Road.ESTIMATED.value
+    if not loop.known_road and loop.beliefs:
         last = loop.beliefs[-1][1]
         summary["belief"] = {"mu_s_est": last.mu_s, "mu_k_est": last.mu_k, "mu_s_lower": last.lo,
-                             "mu_s_upper": last.hi, "breakaways": loop.estimator.breakaways}
+                             "mu_s_upper": last.hi, "breakaways": loop.breakaways}
     return summary
 
 
-def _add_belief(result: SimulationResult, loop: ClosedLoop) -> None:
-    result.signals.update(loop.belief_columns(result.t))
+def _add_belief(result: SimulationResult, loop: Any) -> None:
+    result.signals.update(belief_columns(loop.beliefs, result.t))
     result.columns = tuple(result.columns) + ("mu_s_est", "mu_k_est")

@@ -46,8 +46,12 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+import casadi as ca
+import numpy as np
+
 from tiremodel import GRAVITY, QuarterCar, Tire, VehicleParameters
 from tiremodel.errors import ParameterError, positive, require
+from tiremodel.fastcall import BufferedFunction
 
 from .measurement import BeliefPrior, Measurement, MeasurementSpec
 
@@ -119,50 +123,65 @@ class SlipObserver:
         self.sigma_speed = math.hypot(s_v, s_w)
         self.reset()
 
+        self.function = self._build()
+        self._call = BufferedFunction(self.function)
+        self.reset()
+
+    STATE = ("started", "V_hat", "V_ref", "a_prev", "kinematic", "slipping")
+    """The observer's memory, in the order of :attr:`function`'s ``state``."""
+
     def reset(self) -> None:
         """Forget the state estimate."""
-        self.V_hat: float | None = None
-        self.V_ref = 0.0
-        self._a_prev = 0.0
-        self._kinematic = False
-        self.slipping = False
+        self.state = np.zeros(len(self.STATE))
 
-    def required_force(self, V_x: float, torque: float, Omega: float) -> float:
-        """Road force [N] that keeps a rigid tire rolling under ``torque`` (a brake opposes the rotation)."""
-        T_axle = torque if torque >= 0 or Omega >= 0 else -torque
-        return float(self._required(V_x, T_axle, self.N0))
+    @property
+    def slipping(self) -> bool:
+        """The slip state of the last sample."""
+        return bool(self.state[5])
+
+    def _build(self) -> ca.Function:
+        """``observer(state, measurement[V_x, Omega, a_x], torque) -> (state', observed)`` (class docstring).
+
+        ``observed`` is ``[V_x, Omega, F_x, F_required, slipping, force_mismatch]``.
+        """
+        r, dt = self.r, self.dt
+        s = ca.SX.sym("state", len(self.STATE))
+        m = ca.SX.sym("measurement", 3)
+        torque = ca.SX.sym("torque")
+        V_x, Omega, a_x = m[0], m[1], m[2]
+        # the first sample: rolling unless the two speeds differ by more than the speed sensor's noise
+        first = ca.if_else(ca.fabs(V_x - r * Omega) < self.v_tol + 4.0 * self.sigma_speed, r * Omega, V_x)
+        started = s[0]
+        V_hat = ca.if_else(started, s[1], first)
+        a_prev = ca.if_else(started, s[3], a_x)
+        # a_x at this instant is the hub's acceleration under the torque held since the last sample
+        # between two samples of a_x (trapezoid: a slip that closes within the sample sits between them)
+        V_ref = ca.if_else(started, s[2], first) + 0.5 * dt * (a_prev + a_x)
+        V_ref = V_ref + self.gain_ref * (V_x - V_ref)
+        V = V_hat + dt * a_x
+        F_x = self.mass * a_x + self._resistance(V, self.N0)
+        # a brake opposes the rotation
+        F_req = self._required(V, ca.if_else(ca.logic_or(torque >= 0, Omega >= 0), torque, -torque), self.N0)
+        # the force tells at once (it drops by (mu_s - mu_k)*N at breakaway); the speeds tell a slip the
+        # force does not (a small drop on ice under noise, a torque near the kinetic balance)
+        kinematic = ca.fabs(r * Omega - V_ref) > self.slip_threshold
+        dynamic = ca.fabs(F_x - F_req) > self.force_threshold
+        # speeds alone count from their second sample in a row: one may be V_ref's error
+        slipping = ca.logic_or(dynamic, ca.logic_and(kinematic, s[4]))
+        rolling = V + self.gain_wheel * (r * Omega - V)  # rolling: r*Omega = V_x, so both estimates are one
+        V_out = ca.if_else(slipping, V_ref, rolling)
+        Omega_out = ca.if_else(slipping, Omega, rolling / r)
+        new = ca.vertcat(1.0, V_out, V_ref, a_x, kinematic, slipping)
+        observed = ca.vertcat(V_out, Omega_out, F_x, F_req, slipping, dynamic)
+        return ca.Function("slip_observer", [s, m, torque], [new, observed],
+                           ["state", "measurement", "torque"], ["next", "observed"])
 
     def update(self, meas: Measurement, torque: float) -> ObservedState:
         """The state after this sample's measurement; ``torque`` was applied over the last sample [N*m]."""
-        r = self.r
-        if self.V_hat is None:  # rolling unless the two speeds differ by more than the speed sensor's noise
-            self.V_hat = self.V_ref = meas.V_x
-            self._a_prev = meas.a_x
-            if abs(meas.V_x - r * meas.Omega) < self.v_tol + 4.0 * self.sigma_speed:
-                self.V_hat = self.V_ref = r * meas.Omega
-        # a_x at this instant is the hub's acceleration under the torque held since the last sample
-        # between two samples of a_x (trapezoid: a slip that closes within the sample sits between them)
-        V_ref = self.V_ref + 0.5 * self.dt * (self._a_prev + meas.a_x)
-        V_ref += self.gain_ref * (meas.V_x - V_ref)
-        self._a_prev = meas.a_x
-        V = self.V_hat + self.dt * meas.a_x
-        F_x = self.mass * meas.a_x + float(self._resistance(V, self.N0))
-        F_req = self.required_force(V, torque, meas.Omega)
-        # the force tells at once (it drops by (mu_s - mu_k)*N at breakaway); the speeds tell a slip the
-        # force does not (a small drop on ice under noise, a torque near the kinetic balance)
-        kinematic = abs(r * meas.Omega - V_ref) > self.slip_threshold
-        dynamic = abs(F_x - F_req) > self.force_threshold
-        # speeds alone count from their second sample in a row: one may be V_ref's error
-        self.slipping = dynamic or kinematic and self._kinematic
-        self._kinematic = kinematic
-        Omega = meas.Omega
-        if self.slipping:
-            V = V_ref
-        else:  # rolling: r*Omega = V_x, so both estimates are one
-            V += self.gain_wheel * (r * meas.Omega - V)
-            Omega = V / r
-        self.V_hat, self.V_ref = V, V_ref
-        return ObservedState(V, Omega, F_x, F_req, self.slipping, dynamic)
+        new, observed = self._call(self.state, (meas.V_x, meas.Omega, meas.a_x), torque)
+        self.state = new.ravel().copy()
+        V, Omega, F_x, F_req, slipping, dynamic = (float(v) for v in observed.ravel())
+        return ObservedState(V, Omega, F_x, F_req, bool(slipping), bool(dynamic))
 
 
 @dataclass(frozen=True)
@@ -251,91 +270,118 @@ class FrictionEstimator:
     config : EstimatorConfig
     """
 
+    STATE = ("mu_k", "lo", "hi", "t_fail", "step", "ask", "n_slip", "was_slipping", "rolling", "asked", "stale",
+             "probing", "breakaways")
+    """The estimator's memory, in the order of :attr:`function`'s ``state``."""
+
     def __init__(self, observer: SlipObserver, config: EstimatorConfig | None = None) -> None:
         self.observer = observer
         self.config = config or EstimatorConfig()
+        self.function = self._build()
+        self._call = BufferedFunction(self.function)
         self.reset()
+
+    def initial_state(self) -> np.ndarray:
+        """The memory of the prior: nothing carried, the prior's mu_s the upper end and the first ask."""
+        prior = self.config.prior
+        # the prior is no evidence (t_fail = -inf): it may be exceeded once the tire holds it
+        values = {"mu_k": prior.mu_kinetic, "hi": prior.mu_static, "t_fail": -math.inf,
+                  "step": self.config.prior_step, "ask": prior.mu_static, "stale": 1.0}
+        return np.array([values.get(name, 0.0) for name in self.STATE])
 
     def reset(self) -> None:
         """Back to the prior."""
-        prior = self.config.prior
-        self.mu_k = prior.mu_kinetic
-        self.lo = 0.0
-        self.hi = prior.mu_static
-        self._t_fail = -math.inf  # the prior is no evidence: it may be exceeded once the tire holds it
-        self._step = self.config.prior_step
-        self._ask = prior.mu_static
-        self._n_slip = 0
-        self._was_slipping = False
-        self._rolling = 0  # samples in traction since the last slip
-        self._asked = 0.0
-        self._stale = True
-        self._probing = False
-        self.breakaways = 0
+        self.state = self.initial_state()
+
+    def __getattr__(self, name: str) -> float:
+        """The memory by name (``mu_k``, ``lo``, ``hi``, ``breakaways`` ...)."""
+        if name in FrictionEstimator.STATE and "state" in self.__dict__:
+            value = float(self.__dict__["state"][FrictionEstimator.STATE.index(name)])
+            return int(value) if name == "breakaways" else value
+        raise AttributeError(name)
+
+    def _build(self) -> ca.Function:
+        """``friction_estimator(state, t, observed, torque) -> (state', belief)`` (module docstring).
+
+        ``observed`` is :class:`SlipObserver`'s (``[V_x, Omega, F_x,
+        F_required, slipping, force_mismatch]``); ``belief`` is ``[mu_s, mu_k,
+        ask, lo, hi]``.
+        """
+        cfg = self.config
+        N0 = self.observer.N0
+        s = ca.SX.sym("state", len(self.STATE))
+        t, torque = ca.SX.sym("t"), ca.SX.sym("torque")
+        o = ca.SX.sym("observed", 6)
+        mu_k, lo, hi, t_fail, step, ask, n_slip, was_slipping, rolling, asked_last, stale, probing, breakaways = (
+            s[i] for i in range(len(self.STATE)))
+        V_x, F_x, F_required, slipping, mismatch = o[0], o[2], o[3], o[4], o[5]
+        when = ca.if_else
+        asked = ca.fabs(F_required) / N0
+        new_slip = ca.logic_and(slipping, ca.logic_not(was_slipping))
+        # seen by the speeds on their second sample: it broke away under the earlier torque
+        asked = when(ca.logic_and(new_slip, ca.logic_not(mismatch)), asked_last, asked)
+        # slipping: a breakaway under the force asked over the last sample (unless no force was asked)
+        breakaway = ca.logic_and(new_slip, asked >= cfg.min_ratio)
+        # no more than it carried before (a probe asks probe_step more): the road changed
+        worse = ca.logic_and(breakaway, ca.logic_and(asked <= lo * (1 + 0.5 * cfg.probe_step), rolling >= 2))
+        lo_b = when(worse, 0.0, lo)
+        # else a slip that an instant of noise had split in two
+        hi_b = when(ca.logic_and(breakaway, ca.logic_or(asked > lo_b, lo_b == 0.0)), ca.fmax(asked, 1e-3), hi)
+        breakaways_b = when(breakaway, breakaways + 1, breakaways)
+        n_slip_b = when(breakaway, 0.0, n_slip)
+        t_fail_b = when(breakaway, t, t_fail)
+        step_b = when(breakaway, cfg.probe_step, step)
+        # the force is the kinetic one only when it is not the rolling one, and above the noise
+        learn = ca.logic_and(mismatch, ca.fabs(F_x) > cfg.min_ratio * N0)
+        n_slip_l = when(learn, n_slip_b + 1, n_slip_b)
+        mu_k_l = when(learn, mu_k + ca.fmax(1.0 / n_slip_l, 0.2) * (ca.fabs(F_x) / N0 - mu_k), mu_k)
+        # roads hold mu_s within max_static_ratio of mu_k: bisect from there
+        hi_l = when(ca.logic_and(learn, n_slip_l == 1), ca.fmax(ca.fmin(hi_b, cfg.max_static_ratio * mu_k_l), lo_b),
+                    hi_b)
+        lo_l = ca.fmax(lo_b, ca.fmin(mu_k_l, hi_l))
+        # a whole sample in traction: the force asked was carried
+        carried = ca.logic_and(ca.logic_not(slipping), ca.logic_not(was_slipping))
+        at_limit = ca.logic_and(carried, asked >= 0.95 * ask)
+        held = ca.logic_and(at_limit, ca.logic_and(probing, ask > lo * (1 + 0.5 * cfg.probe_step)))
+        step_c = when(held, ca.fmin(2 * step, 1.0), step)  # a probe held: the next one asks twice as much more
+        lo_c = when(carried, ca.fmax(lo, asked), lo)
+        mu_k = when(slipping, mu_k_l, mu_k)
+        lo = when(slipping, lo_l, lo_c)
+        hi = when(slipping, hi_l, hi)
+        n_slip = when(slipping, n_slip_l, n_slip)
+        breakaways = when(slipping, breakaways_b, breakaways)
+        t_fail = when(slipping, t_fail_b, t_fail)
+        step = when(slipping, step_b, step_c)
+        rolling = when(slipping, 0.0, rolling + 1)
+        stale = t - t_fail >= cfg.probe_interval
+        hi = when(lo >= hi, lo, hi)
+        probe = ca.logic_and(ca.logic_and(lo > 0.0, stale), at_limit)
+        ask = when(lo <= 0.0, hi,  # nothing carried yet: use the prior (or the last breakaway)
+                   when(probe, ca.fmin(lo * (1 + step), cfg.max_mu),  # probe above what the tire carried
+                        when(stale, ca.fmax(ask, lo),
+                             when(hi - lo > cfg.resolution * hi, 0.5 * (lo + hi),  # a wide bracket: bisect
+                                  lo))))  # converged: hold what the tire carried until the next probe
+        new = ca.vertcat(mu_k, lo, hi, t_fail, step, ask, n_slip, slipping, rolling, ca.fabs(F_required) / N0,
+                         stale, probe, breakaways)
+        # the end of a stop: the brake may hold the wheel, and the force is no friction coefficient's
+        hold = ca.logic_and(torque < 0, V_x < cfg.min_braking_speed)
+        new = when(hold, s, new)
+        return ca.Function("friction_estimator", [s, t, o, torque], [new, self._belief_of(new)],
+                           ["state", "t", "observed", "torque"], ["next", "belief"])
+
+    @staticmethod
+    def _belief_of(s: ca.SX) -> ca.SX:
+        """``[mu_s, mu_k, ask, lo, hi]`` of a memory."""
+        lo, hi, ask, stale = s[1], s[2], s[5], s[10]
+        # the upper bound forgotten: the lower one is the estimate, or the probe that holds
+        mu_s = ca.if_else(lo <= 0, ca.fmax(hi, lo),
+                          ca.if_else(stale, ca.fmax(lo, ca.fmin(hi, ask)), 0.5 * (lo + hi)))
+        return ca.vertcat(mu_s, ca.fmin(s[0], mu_s), ask, lo, hi)
 
     def update(self, t: float, state: ObservedState, torque: float) -> Belief:
         """Learn from this sample (``torque`` was applied over the last one) and return the belief."""
-        cfg = self.config
-        asked = abs(state.F_required) / self.observer.N0
-        at_limit = False
-        if torque < 0 and state.V_x < cfg.min_braking_speed:  # the end of a stop: the brake may hold the wheel
-            return self._belief()
-        slipping = state.slipping
-        asked_before, self._asked = self._asked, asked
-        if slipping and not state.force_mismatch and not self._was_slipping:
-            asked = asked_before  # seen by the speeds on their second sample: it broke away under the earlier torque
-        if slipping:
-            if not self._was_slipping and asked < cfg.min_ratio:  # no force asked, nothing to learn
-                pass
-            elif not self._was_slipping:  # breakaway under the force asked over the last sample
-                self.breakaways += 1
-                self._n_slip = 0
-                # no more than it carried before (a probe asks probe_step more): the road changed
-                if asked <= self.lo * (1 + 0.5 * cfg.probe_step) and self._rolling >= 2:
-                    self.lo = 0.0
-                if asked > self.lo or self.lo == 0.0:  # else a slip that an instant of noise had split in two
-                    self.hi = max(asked, 1e-3)
-                self._t_fail = t
-                self._step = cfg.probe_step
-            if state.force_mismatch and abs(state.F_x) > cfg.min_ratio * self.observer.N0:
-                # the force is the kinetic one only when it is not the rolling one, and above the noise
-                self._n_slip += 1
-                sample = abs(state.F_x) / self.observer.N0
-                self.mu_k += max(1.0 / self._n_slip, 0.2) * (sample - self.mu_k)
-                if self._n_slip == 1:  # roads hold mu_s within max_static_ratio of mu_k: bisect from there
-                    self.hi = max(min(self.hi, cfg.max_static_ratio * self.mu_k), self.lo)
-            self.lo = max(self.lo, min(self.mu_k, self.hi))
-        elif not self._was_slipping:  # a whole sample in traction: the force asked was carried
-            at_limit = asked >= 0.95 * self._ask
-            if at_limit and self._probing and self._ask > self.lo * (1 + 0.5 * cfg.probe_step):
-                self._step = min(2 * self._step, 1.0)  # a probe held: the next one asks twice as much more
-            self.lo = max(self.lo, asked)
-        self._was_slipping = slipping
-        self._rolling = 0 if slipping else self._rolling + 1
-        stale = t - self._t_fail >= cfg.probe_interval
-        if self.lo >= self.hi:
-            self.hi = self.lo
-        self._probing = False
-        if self.lo <= 0.0:  # nothing carried yet: use the prior (or the last breakaway)
-            ask = self.hi
-        elif stale and at_limit:  # probe above what the tire carried
-            ask = min(self.lo * (1 + self._step), cfg.max_mu)
-            self._probing = True
-        elif stale:
-            ask = max(self._ask, self.lo)
-        elif self.hi - self.lo > cfg.resolution * self.hi:  # a wide bracket: bisect
-            ask = 0.5 * (self.lo + self.hi)
-        else:  # converged: hold what the tire carried until the next probe
-            ask = self.lo
-        self._ask = ask
-        self._stale = stale
-        return self._belief()
-
-    def _belief(self) -> Belief:
-        if self.lo <= 0:
-            mu_s = max(self.hi, self.lo)
-        elif self._stale:  # the upper bound is forgotten: the lower one is the estimate, or the probe that holds
-            mu_s = max(self.lo, min(self.hi, self._ask))
-        else:
-            mu_s = 0.5 * (self.lo + self.hi)
-        return Belief(mu_s=mu_s, mu_k=min(self.mu_k, mu_s), ask=self._ask, lo=self.lo, hi=self.hi)
+        observed = (state.V_x, state.Omega, state.F_x, state.F_required, float(state.slipping),
+                    float(state.force_mismatch))
+        new, belief = self._call(self.state, t, observed, torque)
+        self.state = new.ravel().copy()
+        return Belief(*(float(v) for v in belief.ravel()))

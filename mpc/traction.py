@@ -27,7 +27,7 @@ counts the failure and records the time and state.
 
 from __future__ import annotations
 
-import math
+import enum
 import time
 from dataclasses import dataclass, field
 from typing import Any
@@ -37,6 +37,7 @@ import numpy as np
 
 from tiremodel import Tire, VehicleParameters
 from tiremodel.errors import ParameterError, nonnegative, positive, require
+from tiremodel.fastcall import BufferedFunction
 
 from .smooth import SmoothingWidths, SmoothQuarterCar
 
@@ -75,6 +76,13 @@ class MPCConfig:
         come too late on a real controller, so the shifted previous plan is
         applied instead. None: no budget (the default, since simulations on a
         shared machine are not real time).
+    max_qp_iterations : int
+        The cap on the QP solver's iterations per solve (qrqp's active-set
+        changes). A QP cut at the cap counts as a failure: the shifted
+        previous plan is applied and the sample is counted as ``capped``. With
+        the warm start and the cold retry a sample makes at most
+        ``2 * iterations * max_qp_iterations`` QP iterations: that is its
+        worst case. Default 50.
     """
 
     horizon: int = 20
@@ -88,6 +96,7 @@ class MPCConfig:
     qp_solver: str = "qrqp"
     iterations: int = 1
     max_solve_time: float | None = None
+    max_qp_iterations: int = 50
 
     def __post_init__(self) -> None:
         if not (isinstance(self.horizon, int) and 1 <= self.horizon <= 500):
@@ -102,11 +111,16 @@ class MPCConfig:
             raise ParameterError("max_solve_time", self.max_solve_time, "must be > 0 [s]")
         if not (isinstance(self.iterations, int) and 1 <= self.iterations <= 50):
             raise ParameterError("iterations", self.iterations, "must be a whole number from 1 to 50")
+        if not (isinstance(self.max_qp_iterations, int) and 1 <= self.max_qp_iterations <= 100000):
+            raise ParameterError("max_qp_iterations", self.max_qp_iterations, "must be a whole number from 1 to 100000")
 
 
 @dataclass(frozen=True)
 class SolveRecord:
-    """One controller sample: when, how long, how many QP iterations, and how it ended."""
+    """One controller sample: when, how long, how many QP iterations, and how it ended.
+
+    ``capped``: a QP of the sample was cut at ``max_qp_iterations``.
+    """
 
     t: float
     solve_time_ms: float
@@ -114,10 +128,36 @@ class SolveRecord:
     status: str
     success: bool
     torque: float
+    capped: bool = False
+
+
+class Action(enum.IntEnum):
+    """What a sample does, as :attr:`TractionMPC.prepare` decides it."""
+
+    SOLVE = 0
+    """The real-time iterations of the QP."""
+    RECOVER = 1
+    """The recovery move of a slipping tire (:meth:`TractionMPC.recovery_torque`); no QP."""
+    INVALID = 2
+    """A non-finite measurement: the fallback."""
 
 
 class TractionMPC:
     """Traction control and ABS by MPC on the smooth quarter car, built once, solved many times.
+
+    A sample is three CasADi functions and the QP between them, the same for
+    this Python path and the compiled one (:mod:`mpc.compiled`):
+
+    - :attr:`prepare` ``(memory, sample) -> (action, lo, hi, w, p0, lbx, ubx, lbg, ubg)``:
+      the torque bounds, the recovery move, the shifted previous plan rolled
+      out through the nonlinear model (the first linearisation point ``w``);
+    - :attr:`qp_data` ``(p, lbg, ubg) -> (h, g, a, lba, uba)`` and :attr:`conic`:
+      the QP of one real-time iteration, linearised at ``p = [p0, w]``;
+    - :attr:`finish` ``(memory, sample, action, lo, hi, ok, w, lam_x, lam_a) -> (torque, memory')``:
+      the torque and the new memory, the shifted plan when the QP failed.
+
+    ``sample`` is ``[t, V_x, Omega, demand, N, mu_s, mu_k, slipping]``;
+    ``memory`` is ``[has_plan, has_multipliers, T_prev, plan w, lam_x, lam_a]``.
 
     Parameters
     ----------
@@ -136,116 +176,237 @@ class TractionMPC:
     True
     """
 
+    N_SAMPLE = 8
+    """Length of ``sample``: t, V_x, Omega, demand, N, mu_s, mu_k, slipping."""
+
     def __init__(self, tire: Tire, vehicle: VehicleParameters, config: MPCConfig | None = None) -> None:
         self.tire = tire
         self.vehicle = vehicle
         self.config = cfg = config or MPCConfig()
         self.model = SmoothQuarterCar(tire, vehicle, cfg.widths)
         p = tire.params
-        H, dt = cfg.horizon, cfg.sample_time
+        H = cfg.horizon
         # slip beyond this is penalised: inside the traction tolerance, so that a slipping tire is
         # steered to where it can lock, and above the smooth law's own slip at the margin
         self.v_band = max(0.5 * p.v_traction_threshold, cfg.widths.slip_at(min(cfg.traction_margin, 0.999)))
         nx = 2
         self._n = (nx * H, H, H)  # states X_1..X_H, torques U_0..U_{H-1}, excess slip E_1..E_H
-        nw = sum(self._n)
-        w = ca.SX.sym("w", nw)
-        wb = ca.SX.sym("w_bar", nw)
+        self._n_g = (nx * H, 2 * H, H)
+        self.n_w, self.n_g = sum(self._n), sum(self._n_g)
+        self.n_memory = 3 + 2 * self.n_w + self.n_g
+        self._build_bounds()
+        self._build_qp()
+        self._build_prepare()
+        self._build_finish()
+        self._prepare = BufferedFunction(self.prepare)
+        self._finish = BufferedFunction(self.finish)
+        self.records: list[SolveRecord] = []
+        self.failures: list[tuple[float, str, tuple[float, float]]] = []
+        self.reset()
+
+    # -- the symbolic pieces -------------------------------------------------------------
+    def _build_bounds(self) -> None:
+        V, W, demand, N = (ca.SX.sym(n) for n in ("V_x", "Omega", "demand", "N"))
+        M = ca.SX.sym("M", 2)
+        lo, hi = ca.fmin(0.0, demand), ca.fmax(0.0, demand)
+        F_s = self.tire.friction_limits(0.0, N, M)[0]
+        b = self.model.traction_force_required(V, 0.0, N)
+        a = self.model.traction_force_required(V, 1.0, N) - b
+        limit = self.config.traction_margin * F_s
+        t1, t2 = (-limit - b) / a, (limit - b) / a
+        lo2, hi2 = ca.fmax(lo, ca.fmin(t1, t2)), ca.fmin(hi, ca.fmax(t1, t2))
+        # traction cannot be kept (a grade beyond the friction): stay within the demand
+        keep = ca.fmin(ca.fmax(0.0, lo), hi)
+        lo2, hi2 = ca.if_else(lo2 > hi2, keep, lo2), ca.if_else(lo2 > hi2, keep, hi2)
+        self.bounds = ca.Function("torque_bounds", [V, demand, N, M], [lo2, hi2],
+                                  ["V_x", "demand", "N", "M"], ["lo", "hi"])
+        S, v_s = self.tire.slip(V, W)
+        F = ca.sign(v_s) * self.tire.friction_limits(S, N, M)[1]
+        K = self.tire.params.tire_radius / (self.vehicle.wheel_inertia * a)
+        self.recovery = ca.Function("recovery_torque", [V, W, N, M],
+                                    [(F - v_s / (K * self.config.sample_time) - b) / a],
+                                    ["V_x", "Omega", "N", "M"], ["T"])
+
+    def _build_qp(self) -> None:
+        """The QP of one real-time iteration, as data (h, g, a, bounds) for a conic solver."""
+        cfg = self.config
+        p = self.tire.params
+        H, dt, nx = cfg.horizon, cfg.sample_time, 2
+        w = ca.SX.sym("w", self.n_w)
+        wb = ca.SX.sym("w_bar", self.n_w)
         x0 = ca.SX.sym("x0", nx)
         demand, N, T_prev, T_ref = (ca.SX.sym(n) for n in ("demand", "N", "T_prev", "T_ref"))
         M = ca.SX.sym("M", 2)
-
-        def split(v: ca.SX) -> tuple[ca.SX, ca.SX, ca.SX]:
-            return ca.reshape(v[: nx * H], nx, H), v[nx * H : nx * H + H], v[nx * H + H :]
-
-        def defects(v: ca.SX) -> ca.SX:
-            X, U, _ = split(v)
-            out, prev = [], x0
-            for k in range(H):
-                out.append(X[:, k] - prev - dt * self.model.ode(X[:, k], U[k], N, M))
-                prev = X[:, k]
-            return ca.vertcat(*out)
-
-        # the guess's states follow from its torques through the nonlinear model (implicit Euler,
-        # Newton per step), so that every QP linearises a consistent trajectory
-        Xn, Xp, Un = ca.SX.sym("X_next", nx), ca.SX.sym("X_prev", nx), ca.SX.sym("U")
-        step = ca.Function("implicit_euler", [Xn, Xp, Un, N, M], [Xn - Xp - dt * self.model.ode(Xn, Un, N, M)])
-        solve_step = ca.rootfinder("implicit_euler_step", "newton", step, {"error_on_fail": False})
-        U_roll = ca.MX.sym("U", H)
-        x_roll, N_roll, M_roll = ca.MX.sym("x0", nx), ca.MX.sym("N"), ca.MX.sym("M", 2)
-        states: list[ca.MX] = []
-        last = x_roll
+        X, U, E = self._split(w)
+        Xb = self._split(wb)[0]
+        # the dynamics (implicit Euler) linearised at w_bar
+        prev, defects = x0, []
         for k in range(H):
-            last = solve_step(last, last, U_roll[k], N_roll, M_roll)
-            states.append(last)
-        self._rollout = ca.Function("rollout", [x_roll, U_roll, N_roll, M_roll], [ca.horzcat(*states)],
-                                    ["x0", "U", "N", "M"], ["X"])
-        d_bar = defects(wb)
+            defects.append(Xb[:, k] - prev - dt * self.model.ode(Xb[:, k], self._split(wb)[1][k], N, M))
+            prev = Xb[:, k]
+        d_bar = ca.vertcat(*defects)
         dynamics = d_bar + ca.mtimes(ca.jacobian(d_bar, wb), w - wb)
-        X, U, E = split(w)
         obj = ca.SX(0.0)
         slip: list[ca.SX] = []
         rate: list[ca.SX] = []
         for k in range(H):
             v_s = self.model.slip_velocity(X[:, k])
-            prev = T_prev if k == 0 else U[k - 1]
+            before = T_prev if k == 0 else U[k - 1]
             obj += cfg.weight_tracking * ((U[k] - demand) / T_ref) ** 2
-            obj += cfg.weight_rate * ((U[k] - prev) / T_ref) ** 2
+            obj += cfg.weight_rate * ((U[k] - before) / T_ref) ** 2
             obj += cfg.weight_slip * ((E[k] / p.v_traction_threshold) ** 2 + 1e-3 * (v_s / self.v_band) ** 2)
             slip += [v_s - E[k], -v_s - E[k]]
-            rate.append(U[k] - prev)
+            rate.append(U[k] - before)
         g = ca.vertcat(dynamics, *slip, *rate)
         params = ca.vertcat(x0, demand, N, M, T_prev, T_ref, wb)
-        self._n_g = (nx * H, 2 * H, H)
+        self.n_p0 = params.numel() - self.n_w
+        lbg, ubg = ca.SX.sym("lbg", self.n_g), ca.SX.sym("ubg", self.n_g)
+        h = ca.hessian(obj, w)[0]
+        q = ca.substitute(ca.gradient(obj, w), w, ca.DM.zeros(self.n_w))
+        A = ca.jacobian(g, w)
+        b = ca.substitute(g, w, ca.DM.zeros(self.n_w))
+        self.qp_data = ca.Function("mpc_qp_data", [params, lbg, ubg], [h, q, A, lbg - b, ubg - b],
+                                   ["p", "lbg", "ubg"], ["h", "g", "a", "lba", "uba"])
         opts: dict[str, Any] = {"error_on_fail": False}
         if cfg.qp_solver == "qrqp":
-            opts.update(print_iter=False, print_header=False, print_info=False)
+            opts.update(print_iter=False, print_header=False, print_info=False, max_iter=cfg.max_qp_iterations)
         elif cfg.qp_solver == "osqp":
-            opts.update({"osqp": {"verbose": False, "eps_abs": 1e-7, "eps_rel": 1e-7, "max_iter": 10000}})
+            opts.update({"osqp": {"verbose": False, "eps_abs": 1e-7, "eps_rel": 1e-7,
+                                  "max_iter": max(cfg.max_qp_iterations, 10000)}})
         try:
-            self._qp = ca.qpsol("traction_mpc", cfg.qp_solver, {"x": w, "p": params, "f": obj, "g": g}, opts)
+            self.conic = ca.conic("mpc_qp", cfg.qp_solver, {"h": h.sparsity(), "a": A.sparsity()}, opts)
         except RuntimeError as exc:
             raise ParameterError("qp_solver", cfg.qp_solver, f"is not a usable CasADi conic plugin: {exc}") from None
-        self.records: list[SolveRecord] = []
-        self.failures: list[tuple[float, str, tuple[float, float]]] = []
-        self.reset()
+        self._qp = _ConicQP(self)
+
+    def _split(self, v: Any) -> tuple[Any, Any, Any]:
+        n_x, n_u, _ = self._n
+        return ca.reshape(v[:n_x], 2, self.config.horizon), v[n_x:n_x + n_u], v[n_x + n_u:]
+
+    def _memory(self, m: Any) -> tuple[Any, Any, Any, Any, Any, Any]:
+        """has_plan, has_multipliers, T_prev, w, lam_x, lam_a of a memory vector."""
+        nw = self.n_w
+        return m[0], m[1], m[2], m[3:3 + nw], m[3 + nw:3 + 2 * nw], m[3 + 2 * nw:]
+
+    def _shifted(self, memory: ca.SX, x0: ca.SX, lo: ca.SX, hi: ca.SX) -> ca.SX:
+        """The previous plan one sample on (its torques within the bounds), or a flat guess without one."""
+        H = self.config.horizon
+        has_plan, _, T_prev, w, _, _ = self._memory(memory)
+        X, U, E = self._split(w)
+        shifted = ca.vertcat(ca.vec(ca.horzcat(X[:, 1:], X[:, -1])), ca.fmin(ca.fmax(_shift(U), lo), hi), _shift(E))
+        flat = ca.vertcat(ca.repmat(x0, H, 1), ca.repmat(ca.fmin(ca.fmax(T_prev, lo), hi), H, 1), ca.DM.zeros(H))
+        return ca.if_else(has_plan, shifted, flat)
+
+    def _build_prepare(self) -> None:
+        cfg = self.config
+        p = self.tire.params
+        nx = self._n[0]
+        n_x, n_u, n_e = self._n
+        memory = ca.SX.sym("memory", self.n_memory)
+        sample = ca.SX.sym("sample", self.N_SAMPLE)
+        V_x, Omega, demand, N, slipping = sample[1], sample[2], sample[3], sample[4], sample[7]
+        M = sample[5:7]
+        x0 = ca.vertcat(V_x, Omega)
+        finite = _all_finite(sample[:7])
+        lo_b, hi_b = self.bounds(V_x, demand, N, M)
+        d_ok = _all_finite(demand)
+        lo = ca.if_else(finite, lo_b, ca.if_else(d_ok, ca.fmin(0.0, demand), 0.0))
+        hi = ca.if_else(finite, hi_b, ca.if_else(d_ok, ca.fmax(0.0, demand), 0.0))
+        T_rec = self.recovery(V_x, Omega, N, M)
+        v_s = self.tire.slip(V_x, Omega)[1]
+        # while the tire slips beyond the traction band the first move closes the slip (the smooth model's
+        # implicit Euler step cannot resolve a slip that closes within one sample); the QP plans the rest
+        recover = ca.logic_and(ca.logic_and(slipping, ca.fabs(v_s) > p.v_traction_threshold), _all_finite(T_rec))
+        action = ca.if_else(finite, ca.if_else(recover, float(Action.RECOVER), float(Action.SOLVE)),
+                            float(Action.INVALID))
+        first = ca.fmin(ca.fmax(T_rec, lo), hi)
+        guess = self._shifted(memory, x0, lo, hi)
+        has_plan = memory[0]
+        recovery_plan = ca.if_else(has_plan, guess, ca.DM.zeros(self.n_w))
+        recovery_plan[nx] = first  # the previous plan, shifted, stays the warm start
+        mu_s = self.tire.friction_coefficients(0.0, M)[0]
+        T_ref = ca.fmax(mu_s * ca.fmax(N, p.F_vertical_threshold) * p.tire_radius, 1.0)
+        # the rate limit runs from the last torque as the new bounds allow it: a demand that
+        # drops faster than the limit (the driver lifting off) is followed at once
+        T_prev = ca.fmin(ca.fmax(memory[2], lo), hi)
+        p0 = ca.vertcat(x0, demand, N, M, T_prev, T_ref)
+        lbx = ca.vertcat(ca.DM.ones(n_x) * -ca.inf, ca.repmat(lo, n_u, 1), ca.DM.zeros(n_e))
+        ubx = ca.vertcat(ca.DM.ones(n_x) * ca.inf, ca.repmat(hi, n_u, 1), ca.DM.ones(n_e) * ca.inf)
+        ng_d, ng_s, ng_r = self._n_g
+        rate = cfg.torque_rate_limit * cfg.sample_time if cfg.torque_rate_limit else ca.inf
+        lbg = ca.vertcat(ca.DM.zeros(ng_d), ca.DM.ones(ng_s) * -ca.inf, ca.DM.ones(ng_r) * -rate)
+        ubg = ca.vertcat(ca.DM.zeros(ng_d), ca.DM.ones(ng_s) * self.v_band, ca.DM.ones(ng_r) * rate)
+        # the previous multipliers, shifted with the plan they belong to: the warm start of the first QP
+        _, _, _, _, lam_x, lam_a = self._memory(memory)
+        H = cfg.horizon
+        lam_x = ca.vertcat(_shift(lam_x[:n_x], 2), _shift(lam_x[n_x:n_x + H]), _shift(lam_x[n_x + H:]))
+        lam_a = ca.vertcat(_shift(lam_a[:ng_d], 2), _shift(lam_a[ng_d:ng_d + ng_s], 2), _shift(lam_a[ng_d + ng_s:]))
+        pieces = ca.Function("mpc_prepare_pieces", [memory, sample],
+                             [action, lo, hi, guess, recovery_plan, p0, lbx, ubx, lbg, ubg, lam_x, lam_a])
+        # the guess's states follow from its torques through the nonlinear model (implicit Euler, Newton per
+        # step), so that every QP linearises a consistent trajectory; fast_newton, which CasADi generates to C
+        Xn, Xp, Un = ca.SX.sym("X_next", 2), ca.SX.sym("X_prev", 2), ca.SX.sym("U")
+        Ns, Ms = ca.SX.sym("N"), ca.SX.sym("M", 2)
+        step = ca.Function("implicit_euler", [Xn, Xp, Un, Ns, Ms],
+                           [Xn - Xp - cfg.sample_time * self.model.ode(Xn, Un, Ns, Ms)])
+        solve_step = ca.rootfinder("implicit_euler_step", "fast_newton", step,
+                                   {"error_on_fail": False, "abstol": 1e-12, "max_iter": 50})
+        m, smp = ca.MX.sym("memory", self.n_memory), ca.MX.sym("sample", self.N_SAMPLE)
+        act, lo_m, hi_m, guess_m, rec_m, p0_m, lbx_m, ubx_m, lbg_m, ubg_m, lam_x_m, lam_a_m = pieces(m, smp)
+        last, states = smp[1:3], []
+        for k in range(cfg.horizon):
+            last = solve_step(last, last, guess_m[nx + k], smp[4], smp[5:7])
+            states.append(last)
+        X_roll = ca.vertcat(*states)
+        rolled = ca.vertcat(X_roll, guess_m[nx:])
+        w = ca.if_else(_all_finite(X_roll), rolled, guess_m)
+        w = ca.if_else(act == float(Action.RECOVER), rec_m, w)
+        self.prepare = ca.Function("mpc_prepare", [m, smp],
+                                   [act, lo_m, hi_m, w, p0_m, lbx_m, ubx_m, lbg_m, ubg_m, lam_x_m, lam_a_m],
+                                   ["memory", "sample"],
+                                   ["action", "lo", "hi", "w", "p0", "lbx", "ubx", "lbg", "ubg", "lam_x", "lam_a"])
+
+    def _build_finish(self) -> None:
+        nx = self._n[0]
+        memory = ca.SX.sym("memory", self.n_memory)
+        sample = ca.SX.sym("sample", self.N_SAMPLE)
+        action, lo, hi, ok = (ca.SX.sym(n) for n in ("action", "lo", "hi", "ok"))
+        w, lam_x, lam_a = ca.SX.sym("w", self.n_w), ca.SX.sym("lam_x", self.n_w), ca.SX.sym("lam_a", self.n_g)
+        has_plan, has_lam, _, _, lam_x_old, lam_a_old = self._memory(memory)
+        solved = ca.logic_and(action == float(Action.SOLVE), ok)
+        success = ca.logic_or(action == float(Action.RECOVER), solved)
+        shifted = self._shifted(memory, sample[1:3], lo, hi)
+        fallback = ca.if_else(has_plan, shifted[nx], ca.fmin(ca.fmax(0.0, lo), hi))
+        torque = ca.if_else(success, w[nx], fallback)
+        torque = ca.if_else(_all_finite(torque), ca.fmin(ca.fmax(torque, lo), hi), ca.fmin(ca.fmax(0.0, lo), hi))
+        new = ca.vertcat(
+            ca.if_else(solved, 1.0, has_plan),
+            ca.if_else(solved, 1.0, ca.if_else(success, has_lam, 0.0)),
+            torque,
+            ca.if_else(success, w, shifted),
+            ca.if_else(solved, lam_x, lam_x_old),
+            ca.if_else(solved, lam_a, lam_a_old),
+        )
+        self.finish = ca.Function("mpc_finish", [memory, sample, action, lo, hi, ok, w, lam_x, lam_a], [torque, new],
+                                  ["memory", "sample", "action", "lo", "hi", "ok", "w", "lam_x", "lam_a"],
+                                  ["torque", "next"])
 
     # -- state of the controller ---------------------------------------------------------
     def reset(self) -> None:
         """Forget the previous plan and the records."""
-        self._w: np.ndarray | None = None
-        self._lam_x: np.ndarray | None = None
-        self._lam_a: np.ndarray | None = None
-        self._T_prev = 0.0
+        self.memory = np.zeros(self.n_memory)
         self.records = []
         self.failures = []
 
+    @property
+    def _w(self) -> np.ndarray | None:
+        """The stored plan ``[X_1..X_H, U_0..U_{H-1}, E_1..E_H]``, None before the first."""
+        return self.memory[3:3 + self.n_w].copy() if self.memory[0] else None
+
     def torque_bounds(self, V_x: float, demand: float, N: float, M: tuple[float, float]) -> tuple[float, float]:
         """Axle torques [N*m] the demand allows and that keep |F_req| <= margin*F_s."""
-        lo, hi = min(0.0, demand), max(0.0, demand)
-        F_s = float(self.tire.friction_limits(0.0, N, list(M))[0])
-        b = float(self.model.traction_force_required(V_x, 0.0, N))
-        a = float(self.model.traction_force_required(V_x, 1.0, N)) - b
-        limit = self.config.traction_margin * F_s
-        t1, t2 = sorted(((-limit - b) / a, (limit - b) / a))
-        lo2, hi2 = max(lo, t1), min(hi, t2)
-        if lo2 > hi2:  # traction cannot be kept (a grade beyond the friction): stay within the demand
-            lo2 = hi2 = min(max(0.0, lo), hi)
-        return lo2, hi2
-
-    def _guess(self, x0: np.ndarray, lo: float, hi: float) -> np.ndarray:
-        H = self.config.horizon
-        n_x, n_u, _ = self._n
-        if self._w is None:
-            X = np.tile(x0, H)
-            U = np.full(H, min(max(self._T_prev, lo), hi))
-            return np.concatenate([X, U, np.zeros(H)])
-        w = self._w
-        X = w[:n_x].reshape(H, 2)
-        U = w[n_x : n_x + n_u]
-        E = w[n_x + n_u :]
-        X = np.vstack([X[1:], X[-1:]])
-        return np.concatenate([X.ravel(), np.clip(np.r_[U[1:], U[-1]], lo, hi), np.r_[E[1:], E[-1]]])
+        lo, hi = self.bounds(V_x, demand, N, list(M))
+        return float(lo), float(hi)
 
     def recovery_torque(self, V_x: float, Omega: float, N: float, M: tuple[float, float]) -> float:
         """Axle torque [N*m] that brings a slipping tire back into traction at the end of the sample.
@@ -257,12 +418,7 @@ class TractionMPC:
         ``v_s + dt*dv_s/dt = 0``, relocks the tire at the next sample instead
         of part-way through it with a torque that then carries little.
         """
-        S, v_s = (float(v) for v in self.tire.slip(V_x, Omega))
-        F = math.copysign(float(self.tire.friction_limits(S, N, list(M))[1]), v_s)
-        b = float(self.model.traction_force_required(V_x, 0.0, N))
-        a = float(self.model.traction_force_required(V_x, 1.0, N)) - b
-        K = self.tire.params.tire_radius / (self.vehicle.wheel_inertia * a)
-        return (F - v_s / (K * self.config.sample_time) - b) / a
+        return float(self.recovery(V_x, Omega, N, list(M)))
 
     def __call__(self, t: float, *, V_x: float, Omega: float, demand: float, N: float,
                  M: tuple[float, float] = (0.0, 0.0), slipping: bool = False) -> float:
@@ -284,100 +440,110 @@ class TractionMPC:
         slipping : bool
             The slip observer's verdict. While the tire slips beyond the
             traction band the first move is :meth:`recovery_torque` (within
-            the bounds) and the QP plans the rest: the smooth model's implicit
-            Euler step cannot resolve a slip that closes within one sample.
+            the bounds) and the QP plans the rest.
         """
         cfg = self.config
-        n_x = self._n[0]
         start = time.perf_counter()
-        measured = np.array([t, V_x, Omega, demand, N, *M], dtype=float)
-        lo, hi = (min(0.0, demand), max(0.0, demand)) if np.isfinite(demand) else (0.0, 0.0)
-        w: np.ndarray | None = None
-        iterations, status = 0, "success"
-        if not np.all(np.isfinite(measured)):
-            status = "non-finite measurement"
-        else:
-            lo, hi = self.torque_bounds(V_x, demand, N, M)
-            first = None
-            if slipping and abs(float(self.tire.slip(V_x, Omega)[1])) > self.tire.params.v_traction_threshold:
-                T_rec = self.recovery_torque(V_x, Omega, N, M)
-                first = min(max(T_rec, lo), hi) if math.isfinite(T_rec) else None
-            if first is not None:  # the recovery move; the previous plan, shifted, stays the warm start
-                status = "recovery"
-                if self._w is not None:
-                    self._w = self._guess(np.array([V_x, Omega]), lo, hi)
-                    self._w[n_x] = first
-                    w = self._w
-                else:
-                    w = np.zeros(sum(self._n))
-                    w[n_x] = first
-            else:
-                try:
-                    w, iterations, status = self._solve(V_x, Omega, demand, N, M, lo, hi)
-                except RuntimeError as exc:  # CasADi refuses the problem (ill-posed bounds, a NaN inside)
-                    text = str(exc).strip().splitlines()
-                    status = f"exception: {text[-1] if text else type(exc).__name__}"
+        sample = np.array([t, V_x, Omega, demand, N, M[0], M[1], float(slipping)], dtype=float)
+        action_, lo_, hi_, w0, p0, lbx, ubx, lbg, ubg, lam_x0, lam_a0 = self._prepare(self.memory, sample)
+        action, lo, hi = Action(int(action_[0, 0])), float(lo_[0, 0]), float(hi_[0, 0])
+        w = w0.ravel().copy()
+        lam_x, lam_a = np.zeros(self.n_w), np.zeros(self.n_g)
+        iterations, capped, ok = 0, False, True
+        status = {Action.RECOVER: "recovery", Action.INVALID: "non-finite measurement"}.get(action, "success")
+        if action is Action.SOLVE:
+            bounds = dict(lbx=lbx.ravel().copy(), ubx=ubx.ravel().copy(), lbg=lbg.ravel().copy(),
+                          ubg=ubg.ravel().copy())
+            p0 = p0.ravel().copy()
+            warm = bool(self.memory[1])
+            if warm:
+                lam_x, lam_a = lam_x0.ravel().copy(), lam_a0.ravel().copy()
+            for _ in range(cfg.iterations):
+                w_new, lam, it, cap, why = self._iterate(np.concatenate([p0, w]), w, bounds,
+                                                         (lam_x, lam_a) if warm else None)
+                iterations += it
+                capped = capped or cap
+                if w_new is None:
+                    ok, status = False, why
+                    break
+                w, (lam_x, lam_a), warm = w_new, lam, True
         elapsed = (time.perf_counter() - start) * 1e3
-        if w is not None and cfg.max_solve_time is not None and elapsed > cfg.max_solve_time * 1e3:
-            w, status = None, f"slow: {elapsed:.3g} ms > max_solve_time"
-        ok = w is not None
-        if w is not None:
-            torque = float(w[n_x])
-        else:
-            shifted = self._guess(np.array([V_x, Omega]), lo, hi) if self._w is not None else None
-            torque = float(shifted[n_x]) if shifted is not None else min(max(0.0, lo), hi)
+        if ok and cfg.max_solve_time is not None and elapsed > cfg.max_solve_time * 1e3:
+            ok, status = False, f"slow: {elapsed:.3g} ms > max_solve_time"
+        torque_, memory = self._finish(self.memory, sample, float(action), lo, hi, float(ok), w, lam_x, lam_a)
+        self.memory = memory.ravel().copy()
+        torque = float(torque_[0, 0])
+        success = ok and action is not Action.INVALID
+        if not success:
             self.failures.append((t, status, (V_x, Omega)))
-            self._w, self._lam_x, self._lam_a = shifted, None, None
-        torque = float(min(max(torque, lo), hi)) if np.isfinite(torque) else min(max(0.0, lo), hi)
-        self._T_prev = torque
-        self.records.append(SolveRecord(t, elapsed, iterations, status, ok, torque))
+        self.records.append(SolveRecord(t, elapsed, iterations, status, success, torque, capped))
         return torque
 
-    def _solve(self, V_x: float, Omega: float, demand: float, N: float, M: tuple[float, float],
-               lo: float, hi: float) -> tuple[np.ndarray | None, int, str]:
-        """Real-time iterations from the shifted previous plan; the solution, QP iterations, status.
+    def _iterate(self, p: np.ndarray, w: np.ndarray, bounds: dict[str, np.ndarray],
+                 lam: tuple[np.ndarray, np.ndarray] | None
+                 ) -> tuple[np.ndarray | None, tuple[np.ndarray, np.ndarray], int, bool, str]:
+        """One real-time iteration: the QP from the warm start, and once more from a cold one if that fails.
 
-        A QP that fails from the warm start is tried once more from a cold one
-        (no multipliers): qrqp can stall on degenerate active sets that a
-        fresh start avoids.
+        qrqp can stall on degenerate active sets that a fresh start avoids.
+        Returns the new iterate (None on failure), its multipliers, the QP
+        iterations, whether a solve was cut at the cap, and the status.
         """
-        cfg = self.config
-        n_x, n_u, n_e = self._n
-        x0 = np.array([V_x, Omega], dtype=float)
-        mu_s = float(self.tire.friction_coefficients(0.0, list(M))[0])
-        T_ref = max(mu_s * max(N, self.tire.params.F_vertical_threshold) * self.tire.params.tire_radius, 1.0)
-        lbx = np.concatenate([np.full(n_x, -np.inf), np.full(n_u, lo), np.zeros(n_e)])
-        ubx = np.concatenate([np.full(n_x, np.inf), np.full(n_u, hi), np.full(n_e, np.inf)])
-        ng_d, ng_s, ng_r = self._n_g
-        rate = cfg.torque_rate_limit * cfg.sample_time if cfg.torque_rate_limit else np.inf
-        lbg = np.concatenate([np.zeros(ng_d), np.full(ng_s, -np.inf), np.full(ng_r, -rate)])
-        ubg = np.concatenate([np.zeros(ng_d), np.full(ng_s, self.v_band), np.full(ng_r, rate)])
-        # the rate limit runs from the last torque as the new bounds allow it: a demand that
-        # drops faster than the limit (the driver lifting off) is followed at once
-        T_prev = min(max(self._T_prev, lo), hi)
-        w = self._guess(x0, lo, hi)
-        X_roll = np.asarray(self._rollout(x0, w[n_x : n_x + n_u], N, list(M)))
-        if np.all(np.isfinite(X_roll)):
-            w[:n_x] = X_roll.T.ravel()
-        iterations = 0
-        lam_x, lam_g = self._lam_x, self._lam_a
-        for _ in range(cfg.iterations):
-            p = np.concatenate([x0, [demand, N], M, [T_prev, T_ref], w])
-            for warm in (True, False) if lam_x is not None else (False,):
-                args: dict[str, Any] = {"x0": w, "p": p, "lbx": lbx, "ubx": ubx, "lbg": lbg, "ubg": ubg}
-                if warm:
-                    args.update(lam_x0=lam_x, lam_g0=lam_g)
+        iterations, capped, status = 0, False, "failed"
+        for warm in (True, False) if lam is not None else (False,):
+            args: dict[str, Any] = {"x0": w, "p": p, **bounds}
+            if warm and lam is not None:
+                args.update(lam_x0=lam[0], lam_g0=lam[1])
+            try:
                 sol = self._qp(**args)
-                stats = self._qp.stats()
-                iterations += int(stats.get("iter_count", 0))
-                w_new = np.asarray(sol["x"]).ravel()
-                finite = bool(np.all(np.isfinite(w_new)))
-                if stats.get("success", False) and finite:
-                    break
-            else:
-                status = str(stats.get("return_status", "failed")) if finite else "non-finite solution"
-                return None, iterations, status
-            w = w_new
-            lam_x, lam_g = np.asarray(sol["lam_x"]).ravel(), np.asarray(sol["lam_g"]).ravel()
-        self._w, self._lam_x, self._lam_a = w, lam_x, lam_g
-        return w, iterations, "success"
+            except RuntimeError as exc:  # CasADi refuses the problem (ill-posed bounds, a NaN inside)
+                text = str(exc).strip().splitlines()
+                return None, (w, w), iterations, capped, f"exception: {text[-1] if text else type(exc).__name__}"
+            stats = self._qp.stats()
+            iterations += int(stats.get("iter_count", 0))
+            status = str(stats.get("return_status", "failed"))
+            capped = capped or stats.get("unified_return_status") == "SOLVER_RET_LIMITED" \
+                or status == "Maximum number of iterations reached"
+            w_new = np.asarray(sol["x"], dtype=float).ravel()
+            if not np.all(np.isfinite(w_new)):
+                status = "non-finite solution"
+            elif stats.get("success", False):
+                return w_new, (np.asarray(sol["lam_x"], dtype=float).ravel(),
+                               np.asarray(sol["lam_g"], dtype=float).ravel()), iterations, capped, "success"
+        return None, (w, w), iterations, capped, status
+
+
+class _ConicQP:
+    """The QP of one real-time iteration in qpsol's calling convention (x0, p, bounds -> x, lam_x, lam_g).
+
+    The QP data come from :attr:`TractionMPC.qp_data` and go to
+    :attr:`TractionMPC.conic`, exactly as the compiled step does.
+    """
+
+    def __init__(self, mpc: TractionMPC) -> None:
+        self._data = mpc.qp_data
+        self._conic = mpc.conic
+
+    def __call__(self, *, x0: np.ndarray, p: np.ndarray, lbx: np.ndarray, ubx: np.ndarray, lbg: np.ndarray,
+                 ubg: np.ndarray, lam_x0: np.ndarray | None = None, lam_g0: np.ndarray | None = None
+                 ) -> dict[str, Any]:
+        h, g, a, lba, uba = self._data(p, lbg, ubg)
+        args = {"h": h, "g": g, "a": a, "lba": lba, "uba": uba, "lbx": lbx, "ubx": ubx, "x0": x0}
+        if lam_x0 is not None:
+            args.update(lam_x0=lam_x0, lam_a0=lam_g0)
+        sol = self._conic(**args)
+        return {"x": sol["x"], "lam_x": sol["lam_x"], "lam_g": sol["lam_a"]}
+
+    def stats(self) -> dict[str, Any]:
+        """The conic solver's statistics of the last solve."""
+        return dict(self._conic.stats())
+
+
+def _shift(v: ca.SX, stride: int = 1) -> ca.SX:
+    """``v`` (stages of ``stride`` elements) one stage on, its last stage held."""
+    return v if v.numel() == stride else ca.vertcat(v[stride:], v[-stride:])
+
+
+def _all_finite(v: Any) -> Any:
+    """1 where every element of ``v`` is finite (NaN and inf compare false), symbolically."""
+    flags = ca.fabs(v) < ca.inf
+    return ca.sum1(ca.vec(flags)) == v.numel()

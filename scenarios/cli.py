@@ -17,6 +17,7 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import re
 import sys
 import traceback
 from collections.abc import Sequence
@@ -344,6 +345,22 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
     return EXIT_FAILED if counts["fail"] else EXIT_OK
 
 
+def _cmd_codegen(args: argparse.Namespace) -> int:
+    if not re.fullmatch(r"[A-Za-z_][A-Za-z0-9_]{0,40}", args.name):
+        raise CommandError(f"--name {args.name}: not a C identifier (letters, digits and _, not starting with a digit)")
+    out = check_directory("--out", args.out)
+    scn = _load(args.file)
+    print_notes(scn.warnings)
+    from mpc.closed_loop import build_step
+    from mpc.compiled import export
+
+    step, design = build_step(scn, args.name)
+    paths = export(step, out, scenario=Path(args.file).name, design=design)
+    print(f"{scn.name}: the controller as C in {out}: {', '.join(p.name for p in paths)} "
+          f"(make builds lib{args.name}.a and lib{args.name}.so)")
+    return EXIT_OK
+
+
 def _cmd_library(args: argparse.Namespace) -> int:
     from .library import library_path
 
@@ -414,6 +431,13 @@ def _parser() -> argparse.ArgumentParser:
         wp.add_argument("--plot", help="figure file: stopping distance against friction (optimal control)")
         add_debug_flag(wp)
         wp.set_defaults(func=_cmd_sweep)
+
+    cp = sub.add_parser("codegen", help="write a scenario's MPC controller as a self-contained C library")
+    cp.add_argument("file")
+    cp.add_argument("--out", required=True, metavar="DIR", help="directory for NAME.c, NAME.h, Makefile, README.md")
+    cp.add_argument("--name", default="tiremodel_mpc", help="prefix of the C symbols (default tiremodel_mpc)")
+    add_debug_flag(cp)
+    cp.set_defaults(func=_cmd_codegen)
 
     lp = sub.add_parser("library", help="print where the shipped scenarios are installed")
     lp.add_argument("name", nargs="?", help="a shipped scenario, such as braking/optimal_dry.toml")

@@ -127,7 +127,8 @@ def compile_source(name: str, code: str, *, extra_sources: Sequence[str] = (),
     """
     cc = compiler()
     flags = (*FLAGS, *extra_flags)
-    digest = hashlib.sha256("\0".join([ca.__version__, cc, *flags, code, *extra_sources]).encode()).hexdigest()[:24]
+    key = "\0".join([ca.CasadiMeta.version(), cc, *flags, code, *extra_sources])
+    digest = hashlib.sha256(key.encode()).hexdigest()[:24]
     where = cache_dir() / f"{name}-{digest}"
     lib = where / f"{name}.so"
     source = where / f"{name}.c"
