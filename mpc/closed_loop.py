@@ -10,6 +10,7 @@ controller's summary (``RESULT.controller.json``).
 from __future__ import annotations
 
 import enum
+import time
 from collections.abc import Callable, Mapping
 from dataclasses import replace
 from typing import Any
@@ -95,10 +96,12 @@ class ClosedLoop:
         self.estimator = estimator
         self.headroom = headroom
         self.beliefs: list[tuple[float, Belief]] = []
+        self.step_times: list[float] = []
         self._torque = 0.0
 
     def __call__(self, t: float, plant: Mapping[str, float]) -> float:
         meas = self.sensors.measure(t, plant)
+        start = time.perf_counter()
         state = self.observer.update(meas, self._torque)
         if self.estimator is not None:
             belief = self.estimator.update(t, state, self._torque)
@@ -109,6 +112,7 @@ class ClosedLoop:
             N, M = meas.N, (meas.mu_s, meas.mu_k)
         self._torque = float(self.law(t, V_x=state.V_x, Omega=state.Omega, demand=meas.demand, N=N, M=M,
                                       slipping=state.slipping))
+        self.step_times.append((time.perf_counter() - start) * 1e3)
         return self._torque
 
     @property
@@ -271,6 +275,10 @@ def simulate_closed_loop(scn: Scenario) -> tuple[SimulationResult, dict[str, Any
 def _summary(scn: Scenario, controller: Any, loop: Any, design: Any, sample_time: float) -> dict[str, Any]:
     """The controller summary: solve times and statuses, the design, what the controller knew of the road."""
     summary = summarize(scn.controller_type, controller)
+    # the whole step of a sample (observer, estimator, controller), as a real controller would spend it
+    steps = np.array(loop.step_times) if loop.step_times else np.zeros(1)
+    summary["step_time_ms"] = {"median": float(np.median(steps)), "p99": float(np.percentile(steps, 99)),
+                               "max": float(np.max(steps))}
     summary["design"] = design
     summary["sample_time_s"] = sample_time
     summary["road"] = Road.KNOWN.value if loop.known_road else Road.ESTIMATED.value

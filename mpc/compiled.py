@@ -455,6 +455,7 @@ class CompiledLoop:
         self.records: list[SolveRecord] = []
         self.failures: list[tuple[float, str, tuple[float, float]]] = []
         self.beliefs: list[tuple[float, Belief]] = []
+        self.step_times: list[float] = []
         self.breakaways = 0
 
     def __call__(self, t: float, plant: Mapping[str, float]) -> float:
@@ -466,6 +467,7 @@ class CompiledLoop:
         start = time.perf_counter()
         code = self._step(*self._args)
         elapsed = (time.perf_counter() - start) * 1e3
+        self.step_times.append(elapsed)
         if code == Status.ERROR:
             raise TireModelError(f"t = {t:.6g} s: the compiled controller's step failed inside a generated function")
         status = Status(code)

@@ -157,9 +157,10 @@ def _write_json(path: Path, data: Any) -> None:
 
 
 def _print_controller(summary: dict[str, Any], path: Path) -> None:
-    st = summary["solve_time_ms"]
-    print(f"controller {summary['type']}: {summary['steps']} steps, {summary['failures']} failures, "
-          f"solve time median {st['median']:.3g} ms, p99 {st['p99']:.3g} ms, max {st['max']:.3g} ms ({path})")
+    st = summary.get("step_time_ms") or summary["solve_time_ms"]
+    capped = f", {summary['capped']} capped" if summary.get("capped") else ""
+    print(f"controller {summary['type']}: {summary['steps']} steps, {summary['failures']} failures{capped}, "
+          f"step time median {st['median']:.3g} ms, p99 {st['p99']:.3g} ms, max {st['max']:.3g} ms ({path})")
     if summary.get("design"):
         print(summary["design"])
 

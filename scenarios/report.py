@@ -93,10 +93,10 @@ def _summary_html(run: ScenarioRun) -> str:
                  ("IPOPT", f"{s.get('status')}, {s.get('iterations')} iterations, "
                            f"{num(s.get('solve_time_s'), 's')}, traction margin {s.get('traction_margin')}")]
     else:
-        st = s.get("solve_time_ms") or {}
+        st = s.get("step_time_ms") or s.get("solve_time_ms") or {}
         items = [("controller", s.get("type")), ("design", s.get("design")),
-                 ("steps / failures", f"{s.get('steps')} / {s.get('failures')}"),
-                 ("solve time", f"median {st.get('median', 0):.3g} ms, p99 {st.get('p99', 0):.3g} ms, "
+                 ("steps / failures / capped", f"{s.get('steps')} / {s.get('failures')} / {s.get('capped', 0)}"),
+                 ("step time", f"median {st.get('median', 0):.3g} ms, p99 {st.get('p99', 0):.3g} ms, "
                                 f"max {st.get('max', 0):.3g} ms")]
     return "<table class='summary'>" + "".join(
         f"<tr><th>{html.escape(str(k))}</th><td>{html.escape(str(v))}</td></tr>" for k, v in items if v is not None

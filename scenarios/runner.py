@@ -88,8 +88,8 @@ def _detail(summary: dict[str, Any] | None) -> str:
         return (f"judged on the hybrid replay: {replay}, traction {100 * h.get('traction_fraction', 0):.1f} %; "
                 f"plan {summary['stopping_distance_m']:.4f} m on the smooth model, ideal "
                 f"{summary['ideal_distance_m']:.4f} m")
-    st = summary.get("solve_time_ms") or {}
-    return (f"{summary.get('type')}: {summary.get('steps')} steps, {summary.get('failures')} failures, solve time "
+    st = summary.get("step_time_ms") or summary.get("solve_time_ms") or {}
+    return (f"{summary.get('type')}: {summary.get('steps')} steps, {summary.get('failures')} failures, step time "
             f"median {st.get('median', 0):.3g} ms, max {st.get('max', 0):.3g} ms")
 
 
