@@ -20,9 +20,10 @@ observer and friction estimator, the hybrid IDAS plant):
   fallback, one column per configuration of
   :data:`benchmarks.acados_mpc.CONFIGS`.
 
-The step timed is ``ClosedLoop.__call__`` minus the sensors' ``measure``: the
-slip observer, the estimator and the control law, what a car's controller
-computes per sample. The implementations alternate in one process, repeat by
+The step timed is the loop's own ``step_times`` (``ClosedLoop.__call__`` and
+``CompiledLoop.__call__`` minus the sensors' ``measure``): the slip observer,
+the estimator and the control law, what a car's controller computes per
+sample. The implementations alternate in one process, repeat by
 repeat. It prints per-step median, p99 and max [ms], the fallbacks, and the
 scenario's ``[expect]`` figures with their verdict, with the load average
 before and after.
@@ -35,7 +36,6 @@ import copy
 import os
 import sys
 import tempfile
-import time
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -95,24 +95,10 @@ def run(scn, implementation: str, solvers: dict, build_root: Path, repeat: int =
         solver = solvers[key]
         law = AcadosLaw(ctl, solver, rollout=config.rollout)
         loop.law = law
-    measure = loop.sensors.measure
-    spent = [0.0]
-
-    def timed_measure(*args, **kwargs):
-        start = time.perf_counter()
-        out = measure(*args, **kwargs)
-        spent[0] += time.perf_counter() - start
-        return out
-
-    loop.sensors.measure = timed_measure
-    steps: list[float] = []
     own: list[float] = []
 
     def hook(t, plant):
-        spent[0] = 0.0
-        start = time.perf_counter()
         torque = loop(t, plant)
-        steps.append((time.perf_counter() - start - spent[0]) * 1e3)
         if law is not None and law.records[-1][1] == "success":
             own.append(law.solver.get_stats("time_tot") * 1e3)
         return torque
@@ -122,8 +108,9 @@ def run(scn, implementation: str, solvers: dict, build_root: Path, repeat: int =
         result = sim.run(scn_run.initial, scn_run.inputs, scn_run.stop_time, scn_run.output_step,
                          controller=hook, sample_time=sample_time)
     failures = len(law.failures) if law is not None else len(ctl.failures)
-    capped = getattr(ctl, "capped", None)
-    return np.array(steps), result, failures, np.array(own), capped
+    capped = None if law is not None else sum(bool(getattr(r, "capped", False)) for r in ctl.records)
+    # the loop's own step time: ClosedLoop.__call__ (and CompiledLoop's) minus the sensors' measure
+    return np.array(loop.step_times), result, failures, np.array(own), capped
 
 
 def figures(scn, result) -> tuple[str, bool]:
@@ -195,6 +182,15 @@ def main(argv=None) -> int:
                     cfg = configs[name.split(":", 1)[1]]
                     solvers[(scn.file, cfg.name, r)] = build_ocp_solver(ctl, cfg, build_root,
                                                                         salt=f"{scn.file}#{r}")
+        if any(n.startswith("acados:") for n in names):
+            from acados_mpc import check_integrator
+
+            for slipping in (False, True):
+                c = check_integrator(ctl, build_root, samples=200, slipping=slipping)
+                print(f"{f.stem:<22} IRK (1 Gauss-Radau IIA stage, 20 Newton iterations) vs the rollout's implicit "
+                      f"Euler step, {'slipping' if slipping else 'in traction'}: {c['both']} of {c['samples']} "
+                      f"samples converged in both, largest relative difference {c['max_rel_diff']:.1e} "
+                      f"(converged: fast_newton {c['casadi_fast_newton_converged']}, IRK {c['acados_irk_converged']})")
         steps: dict[str, list] = {n: [] for n in names}
         last: dict[str, tuple] = {}
         for r in range(args.repeats):

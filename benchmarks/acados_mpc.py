@@ -10,8 +10,9 @@ builds for its QP, written in acados's terms:
   ``x[2] - u = 0`` (the smooth quarter car's own ``ode``), integrated by IRK
   with one Gauss-Radau IIA stage, which is implicit Euler: with one stage the
   stage state is the end state, ``x_{k+1} = x_k + dt*f(x_{k+1}, u_k)``, the
-  defect TractionMPC linearises (checked against its rollout by
-  :func:`check_integrator`);
+  defect TractionMPC linearises (checked against the same step solved as its
+  rollout solves it by :func:`check_integrator`); or that step itself as
+  ``DISCRETE`` dynamics;
 - cost (nonlinear least squares, linear residuals, so Gauss-Newton is exact):
   ``w_t*((u - demand)/T_ref)^2 + w_r*((u - T_last)/T_ref)^2 +
   1e-3*w_s*(v_s(x)/v_band)^2`` on every stage and the slip term on the end
@@ -81,6 +82,28 @@ qpDUNES), on the implicit Euler step as DISCRETE dynamics; and acados's own IRK 
 3 or 10 Newton iterations) with its fastest QP."""
 
 
+def implicit_euler_step(ctl: TractionMPC) -> ca.Function:
+    """(X_next guess, X_prev, U, N, M) -> X_next: the implicit Euler step of ``ctl``'s model, solved as its
+    rollout solves it (CasADi's ``fast_newton``, abstol 1e-12, at most 50 iterations)."""
+    Xn, Xp, Un, Nn, Mn = (ca.SX.sym(n, k) for n, k in (("X_next", 2), ("X_prev", 2), ("U", 1), ("N", 1), ("M", 2)))
+    residual = ca.Function("implicit_euler", [Xn, Xp, Un, Nn, Mn],
+                           [Xn - Xp - ctl.config.sample_time * ctl.model.ode(Xn, Un, Nn, Mn)])
+    return ca.rootfinder("implicit_euler_step", "fast_newton", residual,
+                         {"error_on_fail": False, "abstol": 1e-12, "max_iter": 50})
+
+
+def rollout_function(ctl: TractionMPC) -> ca.Function:
+    """(x0, U, N, M) -> X (2 x H): the states of torques ``U`` from ``x0``, one implicit Euler step each."""
+    step = implicit_euler_step(ctl)
+    H = ctl.config.horizon
+    x0, U, N, M = ca.MX.sym("x0", 2), ca.MX.sym("U", H), ca.MX.sym("N"), ca.MX.sym("M", 2)
+    last, states = x0, []
+    for k in range(H):
+        last = step(last, last, U[k], N, M)
+        states.append(last)
+    return ca.Function("rollout", [x0, U, N, M], [ca.horzcat(*states)])
+
+
 def _problem(ctl: TractionMPC, discrete: bool = False):
     """The acados model, cost and constraint expressions of ``ctl``'s problem.
 
@@ -95,12 +118,7 @@ def _problem(ctl: TractionMPC, discrete: bool = False):
     x, xdot, u, p = sym("x", 3), sym("xdot", 3), sym("u", 1), sym("p", 5)
     N, M, demand, T_ref = p[0], p[1:3], p[3], p[4]
     if discrete:
-        Xn, Xp, Un, Nn, Mn = (ca.SX.sym(n, k) for n, k in (("X_next", 2), ("X_prev", 2), ("U", 1), ("N", 1),
-                                                             ("M", 2)))
-        residual = ca.Function("implicit_euler", [Xn, Xp, Un, Nn, Mn],
-                               [Xn - Xp - cfg.sample_time * model.ode(Xn, Un, Nn, Mn)])
-        step = ca.rootfinder("implicit_euler_step", "fast_newton", residual)
-        dyn = ca.vertcat(step(x[:2], x[:2], u, N, M), u)
+        dyn = ca.vertcat(implicit_euler_step(ctl)(x[:2], x[:2], u, N, M), u)
     else:
         dyn = ca.vertcat(xdot[:2] - model.ode(x[:2], u, N, M), x[2] - u)
     v_s = model.slip_velocity(x[:2])
@@ -262,7 +280,7 @@ class AcadosLaw:
         self.ctl = ctl
         self.solver = solver
         self.shift = shift
-        self.rollout = BufferedFunction(ctl._rollout) if rollout else None
+        self.rollout = BufferedFunction(rollout_function(ctl)) if rollout else None
         self.c = _Direct(solver)
         H = ctl.config.horizon
         self.H = H
@@ -383,8 +401,8 @@ def check_integrator(ctl: TractionMPC, solver_dir: Path, samples: int = 100, see
     """acados's IRK (1 stage Gauss-Radau IIA, 20 Newton iterations) step against TractionMPC's implicit Euler.
 
     One step from random states and torques, acados's AcadosSimSolver on the
-    model of :func:`build_ocp_solver` against one step of ``ctl._rollout``
-    (CasADi's ``newton`` to its tolerance). States in traction (|v_s| within
+    model of :func:`build_ocp_solver` against one step of the rollout
+    (:func:`implicit_euler_step`, CasADi's ``fast_newton`` to 1e-12). States in traction (|v_s| within
     the slip band, torque within ``torque_bounds``), or with ``slipping``
     from 2 to 40 cm/s of slip and any torque up to 2000 N*m. Returns the
     largest relative difference where both converged (implicit-Euler residual
@@ -416,6 +434,7 @@ def check_integrator(ctl: TractionMPC, solver_dir: Path, samples: int = 100, see
     finally:
         os.chdir(cwd)
     rng = np.random.default_rng(seed)
+    step = implicit_euler_step(ctl)
     r = ctl.tire.params.tire_radius
     N = ctl.vehicle.default_normal_force
     worst, both, ours_ok, acados_ok = 0.0, 0, 0, 0
@@ -441,7 +460,7 @@ def check_integrator(ctl: TractionMPC, solver_dir: Path, samples: int = 100, see
         sim_solver.set("p", np.array([N, M[0], M[1], 0.0, 1.0]))
         sim_solver.solve()
         x_next = np.asarray(sim_solver.get("x"))
-        ref = np.asarray(ctl._rollout(x_prev, [T] * ctl.config.horizon, N, M))[:, 0]
+        ref = np.asarray(step(x_prev, x_prev, T, N, M)).ravel()
         ok_ref = residual(ref, x_prev, T, M) < 1e-8
         ok_acados = residual(x_next[:2], x_prev, T, M) < 1e-8 and abs(x_next[2] - T) <= 1e-9 * max(1.0, abs(T))
         ours_ok += ok_ref
@@ -449,5 +468,5 @@ def check_integrator(ctl: TractionMPC, solver_dir: Path, samples: int = 100, see
         if ok_ref and ok_acados:
             both += 1
             worst = max(worst, float(np.max(np.abs(x_next[:2] - ref) / np.maximum(1.0, np.abs(ref)))))
-    return {"samples": samples, "casadi_newton_converged": ours_ok, "acados_irk_converged": acados_ok,
+    return {"samples": samples, "casadi_fast_newton_converged": ours_ok, "acados_irk_converged": acados_ok,
             "both": both, "max_rel_diff": worst}
