@@ -237,163 +237,165 @@ def build_ocp_solver(ctl: TractionMPC, config: AcadosConfig, build_root: Path, v
 _LOADED: dict[str, object] = {}
 
 
-class _Direct:
-    """acados's C interface bound once through ctypes (what its Python wrapper rebinds on every call)."""
+_GLUE = r"""
+/* One acados RTI sample: the iterate's warm start, the parameters and bounds of every stage, the solve, the
+   torques; the calls acados's Python interface would make one by one, made here in one C call. */
+typedef int (*update_t)(void *, int, double *, int);
+typedef int (*solve_t)(void *);
+typedef int (*set_t)(void *, void *, void *, int, const char *, void *);
+typedef void (*io_t)(void *, void *, void *, int, const char *, void *);
+
+/* mode 0: cold (x = x0 and u = x0[2] at every stage); 1: the previous iterate shifted one stage;
+   2: the given states X (2 x H, column-major) and torques U (H), x_0 = x0 */
+int tm_acados_step(void **h, int H, int np, double *p, double lo, double hi, double *x0, int mode,
+                   const double *X, const double *U, double *U_out) {
+    void *capsule = h[0], *cfg = h[1], *dims = h[2], *in = h[3], *out = h[4];
+    update_t update = (update_t) h[5];
+    solve_t solve = (solve_t) h[6];
+    set_t set = (set_t) h[7];
+    io_t get = (io_t) h[8], put = (io_t) h[9];
+    double x[3], u[1];
+    int k, status;
+    if (mode == 1) {
+        for (k = 0; k < H; k++) { get(cfg, dims, out, k + 1, "x", x); put(cfg, dims, out, k, "x", x); }
+        for (k = 0; k < H - 1; k++) { get(cfg, dims, out, k + 1, "u", u); put(cfg, dims, out, k, "u", u); }
+    } else if (mode == 2) {
+        put(cfg, dims, out, 0, "x", x0);
+        for (k = 0; k < H; k++) {
+            u[0] = U[k];
+            put(cfg, dims, out, k, "u", u);
+            x[0] = X[2 * k]; x[1] = X[2 * k + 1]; x[2] = U[k];
+            put(cfg, dims, out, k + 1, "x", x);
+        }
+    } else {
+        u[0] = x0[2];
+        for (k = 0; k <= H; k++) put(cfg, dims, out, k, "x", x0);
+        for (k = 0; k < H; k++) put(cfg, dims, out, k, "u", u);
+    }
+    for (k = 0; k <= H; k++) update(capsule, k, p, np);
+    for (k = 0; k < H; k++) { set(cfg, dims, in, k, "lbu", &lo); set(cfg, dims, in, k, "ubu", &hi); }
+    set(cfg, dims, in, 0, "lbx", x0);
+    set(cfg, dims, in, 0, "ubx", x0);
+    status = solve(capsule);
+    for (k = 0; k < H; k++) { get(cfg, dims, out, k, "u", u); U_out[k] = u[0]; }
+    return status;
+}
+"""
+
+
+class _Glue:
+    """:data:`_GLUE` compiled (tiremodel.compiler's cache) and bound to one solver's handles."""
 
     def __init__(self, solver) -> None:
+        from tiremodel.compiler import compile_source
+
+        self.lib = ctypes.CDLL(str(compile_source("tm_acados_glue", _GLUE).path))
+        self.step = self.lib.tm_acados_step
+        vp, ci, cd = ctypes.c_void_p, ctypes.c_int, ctypes.c_double
+        self.step.argtypes = [vp, ci, ci, vp, cd, cd, vp, ci, vp, vp, vp]
+        self.step.restype = ci
         lib, name = solver.shared_lib, solver.model_name
-        vp, ci, cp, dp = ctypes.c_void_p, ctypes.c_int, ctypes.c_char_p, ctypes.POINTER(ctypes.c_double)
-        self.capsule = solver.capsule
-        self.cfg, self.dims, self.nin, self.nout = solver.nlp_config, solver.nlp_dims, solver.nlp_in, solver.nlp_out
-        self.update_params = getattr(lib, f"{name}_acados_update_params")
-        self.update_params.argtypes, self.update_params.restype = [vp, ci, dp, ci], ci
-        self.solve = getattr(lib, f"{name}_acados_solve")
-        self.solve.argtypes, self.solve.restype = [vp], ci
-        self.constraints_set = lib.ocp_nlp_constraints_model_set
-        self.constraints_set.argtypes = [vp, vp, vp, ci, cp, vp]
-        self.out_get = lib.ocp_nlp_out_get
-        self.out_get.argtypes = [vp, vp, vp, ci, cp, vp]
-        self.out_set = lib.ocp_nlp_out_set
-        self.out_set.argtypes = [vp, vp, vp, ci, cp, vp]
+
+        def address(f) -> int:
+            return ctypes.cast(f, ctypes.c_void_p).value
+
+        self.handles = (ctypes.c_void_p * 10)(
+            solver.capsule, solver.nlp_config, solver.nlp_dims, solver.nlp_in, solver.nlp_out,
+            address(getattr(lib, f"{name}_acados_update_params")), address(getattr(lib, f"{name}_acados_solve")),
+            address(lib.ocp_nlp_constraints_model_set), address(lib.ocp_nlp_out_get), address(lib.ocp_nlp_out_set))
 
 
 class AcadosLaw:
     """acados's RTI as a control law with TractionMPC's signature, around TractionMPC's bounds and recovery.
 
+    Per sample: the torque bounds and ``T_ref`` from the controller's own
+    CasADi functions (through their buffers), the recovery move of a slipping
+    tire as TractionMPC makes it, then one C call (:data:`_GLUE`) that warm
+    starts the iterate, sets every stage's parameters and bounds, solves and
+    returns the torques. A failed solve falls back to the shifted plan.
+
     Parameters
     ----------
     ctl : TractionMPC
-        The scenario's controller: its problem is the one solved; its
-        ``torque_bounds`` and ``recovery_torque`` are called as its own
-        ``__call__`` calls them.
+        The scenario's controller: its problem is the one solved.
     solver : acados_template.AcadosOcpSolver
-    shift : bool
-        Shift the previous solution one stage before each solve (as
-        TractionMPC does); False keeps acados's previous iterate.
     rollout : bool
-        Replace the states of that iterate by TractionMPC's rollout of its
-        torques (clipped to the bounds) from the measured state, as
-        TractionMPC linearises: a consistent trajectory, no shooting gaps.
+        Warm start from TractionMPC's rollout of the shifted torques (clipped
+        to the bounds) from the measured state, as TractionMPC linearises: a
+        consistent trajectory, no shooting gaps. False: acados's previous
+        iterate shifted one stage.
     """
 
-    def __init__(self, ctl: TractionMPC, solver, shift: bool = True, rollout: bool = False) -> None:
+    def __init__(self, ctl: TractionMPC, solver, rollout: bool = False) -> None:
         self.ctl = ctl
         self.solver = solver
-        self.shift = shift
+        self.glue = _Glue(solver)
         self.rollout = BufferedFunction(rollout_function(ctl)) if rollout else None
-        self.c = _Direct(solver)
+        self.bounds = BufferedFunction(ctl.bounds)
+        self.mu = BufferedFunction(ctl.tire.friction_coefficients)
         H = ctl.config.horizon
         self.H = H
         self._p = np.zeros(5)
-        self._lo, self._hi = np.zeros(1), np.zeros(1)
         self._x0 = np.zeros(3)
-        self._X = np.zeros((H + 1, 3))
-        self._U = np.zeros((H, 1))
-        self._one = np.zeros(1)
+        self._X = np.zeros(2 * H)
+        self._U = np.zeros(H)
+        self._U_out = np.zeros(H)
+        self._plan = np.zeros(H)  # the torques of the last successful solve
+        self._ptrs = [a.ctypes.data for a in (self._p, self._x0, self._X, self._U, self._U_out)]
         self._T_prev = 0.0
         self._have_plan = False
-        self.records: list[tuple[float, str, float, float, int]] = []  # t, status, torque, solver time ms, qp iter
+        self.records: list[tuple[float, str, float]] = []  # t, status, torque
         self.failures: list[tuple[float, str, tuple[float, float]]] = []
-
-    def _ptr(self, a: np.ndarray) -> ctypes.c_void_p:
-        return ctypes.c_void_p(a.ctypes.data)
-
-    def _shift(self) -> None:
-        c, H = self.c, self.H
-        for k in range(H + 1):
-            c.out_get(c.cfg, c.dims, c.nout, k, b"x", self._ptr(self._X[k]))
-        for k in range(H):
-            c.out_get(c.cfg, c.dims, c.nout, k, b"u", self._ptr(self._U[k]))
-        X = np.vstack([self._X[1:], self._X[-1:]])
-        U = np.vstack([self._U[1:], self._U[-1:]])
-        for k in range(H + 1):
-            c.out_set(c.cfg, c.dims, c.nout, k, b"x", self._ptr(np.ascontiguousarray(X[k])))
-        for k in range(H):
-            c.out_set(c.cfg, c.dims, c.nout, k, b"u", self._ptr(np.ascontiguousarray(U[k])))
-
-    def _roll(self, lo: float, hi: float, N: float, M: tuple[float, float]) -> None:
-        c, H = self.c, self.H
-        for k in range(H):
-            c.out_get(c.cfg, c.dims, c.nout, k, b"u", self._ptr(self._U[k]))
-        U = np.clip(self._U[:, 0], lo, hi)
-        X = self.rollout(self._x0[:2], U, N, M)[0]
-        if not np.all(np.isfinite(X)):
-            return
-        c.out_set(c.cfg, c.dims, c.nout, 0, b"x", self._ptr(self._x0))
-        state = np.zeros(3)
-        for k in range(H):
-            self._one[0] = U[k]
-            c.out_set(c.cfg, c.dims, c.nout, k, b"u", self._ptr(self._one))
-            state[:2], state[2] = X[:, k], U[k]
-            c.out_set(c.cfg, c.dims, c.nout, k + 1, b"x", self._ptr(state))
 
     def __call__(self, t: float, *, V_x: float, Omega: float, demand: float, N: float,
                  M: tuple[float, float] = (0.0, 0.0), slipping: bool = False) -> float:
-        ctl, c = self.ctl, self.c
+        ctl = self.ctl
         if not all(math.isfinite(v) for v in (V_x, Omega, demand, N, *M)):
             return self._fail(t, "non-finite measurement", V_x, Omega, 0.0, 0.0)
-        lo, hi = ctl.torque_bounds(V_x, demand, N, M)
+        lo_, hi_ = self.bounds(V_x, demand, N, M)
+        lo, hi = float(lo_[0, 0]), float(hi_[0, 0])
         if slipping and abs(float(ctl.tire.slip(V_x, Omega)[1])) > ctl.tire.params.v_traction_threshold:
             T_rec = ctl.recovery_torque(V_x, Omega, N, M)
             if math.isfinite(T_rec):
                 torque = min(max(T_rec, lo), hi)
                 self._T_prev = torque
-                self.records.append((t, "recovery", torque, 0.0, 0))
+                self.records.append((t, "recovery", torque))
                 return torque
-        mu_s = float(ctl.tire.friction_coefficients(0.0, list(M))[0])
+        mu_s = float(self.mu(0.0, M)[0][0, 0])
         p = ctl.tire.params
         T_ref = max(mu_s * max(N, p.F_vertical_threshold) * p.tire_radius, 1.0)
         self._p[:] = (N, M[0], M[1], demand, T_ref)
-        self._lo[0], self._hi[0] = lo, hi
         T_prev = min(max(self._T_prev, lo), hi)
         self._x0[:] = (V_x, Omega, T_prev)
-        if self.shift and self._have_plan:
-            self._shift()
+        mode = 1 if self._have_plan else 0
         if self.rollout is not None and self._have_plan:
-            self._roll(lo, hi, N, M)
-        for k in range(self.H + 1):
-            c.update_params(c.capsule, k, self._p.ctypes.data_as(ctypes.POINTER(ctypes.c_double)), 5)
-        lo_p, hi_p = self._ptr(self._lo), self._ptr(self._hi)
-        for k in range(self.H):
-            c.constraints_set(c.cfg, c.dims, c.nin, k, b"lbu", lo_p)
-            c.constraints_set(c.cfg, c.dims, c.nin, k, b"ubu", hi_p)
-        x0 = self._ptr(self._x0)
-        c.constraints_set(c.cfg, c.dims, c.nin, 0, b"lbx", x0)
-        c.constraints_set(c.cfg, c.dims, c.nin, 0, b"ubx", x0)
-        if not self._have_plan:  # a cold start from the measured state, torques at the previous one
-            for k in range(self.H + 1):
-                c.out_set(c.cfg, c.dims, c.nout, k, b"x", x0)
-            self._one[0] = T_prev
-            for k in range(self.H):
-                c.out_set(c.cfg, c.dims, c.nout, k, b"u", self._ptr(self._one))
-        status = c.solve(c.capsule)
-        c.out_get(c.cfg, c.dims, c.nout, 0, b"u", self._ptr(self._one))
-        torque = float(self._one[0])
+            self._U[:-1], self._U[-1] = self._plan[1:], self._plan[-1]
+            np.clip(self._U, lo, hi, out=self._U)
+            X = self.rollout(self._x0[:2], self._U, N, M)[0]
+            if np.all(np.isfinite(X)):
+                self._X[:] = X.ravel(order="F")
+                mode = 2
+        pp, px0, pX, pU, pout = self._ptrs
+        status = self.glue.step(self.glue.handles, self.H, 5, pp, lo, hi, px0, mode, pX, pU, pout)
+        torque = float(self._U_out[0])
         if status not in (0, 2) or not math.isfinite(torque):
             return self._fail(t, f"acados status {status}", V_x, Omega, lo, hi)
         self._have_plan = True
+        self._plan[:] = self._U_out
         torque = min(max(torque, lo), hi)
         self._T_prev = torque
-        self.records.append((t, "success", torque, 0.0, 0))
+        self.records.append((t, "success", torque))
         return torque
 
     def _fail(self, t: float, status: str, V_x: float, Omega: float, lo: float, hi: float) -> float:
         self.failures.append((t, status, (V_x, Omega)))
         torque = min(max(0.0, lo), hi)
-        if self._have_plan:  # the shifted plan: the previous solution's second torque
-            c = self.c
-            c.out_get(c.cfg, c.dims, c.nout, 1, b"u", self._ptr(self._one))
-            if math.isfinite(self._one[0]):
-                torque = min(max(float(self._one[0]), lo), hi)
+        if self._have_plan and math.isfinite(self._plan[1]):  # the shifted plan: the previous second torque
+            torque = min(max(float(self._plan[1]), lo), hi)
+            self._plan[:-1] = self._plan[1:].copy()
         self._T_prev = torque
-        self.records.append((t, status, torque, 0.0, 0))
+        self.records.append((t, status, torque))
         return torque
-
-    def solve_stats(self) -> tuple[float, int]:
-        """acados's own time of the last solve [ms] and its QP iterations."""
-        s = self.solver
-        it = np.atleast_1d(s.get_stats("qp_iter"))
-        return float(s.get_stats("time_tot")) * 1e3, int(np.sum(it))
 
 
 def check_integrator(ctl: TractionMPC, solver_dir: Path, samples: int = 100, seed: int = 0,

@@ -87,16 +87,36 @@ class Recorder:
 
 
 def record(scn):
-    """Run the closed loop (the Python path); the controller and its recorded QP calls."""
-    captured: dict = {}
+    """Run the closed loop (the Python path); the controller, its recorded QP calls, and the QPs it did not solve.
+
+    The last: at every sample where the controller made the recovery move (the
+    tire slipping beyond the traction band), the QP it would have solved had
+    the observer said "rolling" (``TractionMPC.prepare`` with ``slipping`` 0),
+    linearised at the rollout from the slipping state.
+    """
+    captured: dict = {"slipping": []}
     orig_build = closed_loop.build_controller
 
     def build(s):
         s = variant_python(s)
         out = orig_build(s)
-        ctl = out[1]
+        loop, ctl = out[0], out[1]
         captured["ctl"] = ctl
         captured["recorder"] = ctl._qp = Recorder(ctl._qp)  # private: the controller's QP
+
+        def law(t, **kw):
+            torque = ctl(t, **kw)
+            if ctl.records[-1].status == "recovery":
+                captured["slipping"].append((t, memory, kw))
+            return torque
+
+        def watch(t, **kw):
+            nonlocal memory
+            memory = ctl.memory.copy()
+            return law(t, **kw)
+
+        memory = ctl.memory.copy()
+        loop.law = watch
         return out
 
     closed_loop.build_controller = build
@@ -105,7 +125,17 @@ def record(scn):
             closed_loop.simulate_closed_loop(scn)
     finally:
         closed_loop.build_controller = orig_build
-    return captured["ctl"], captured["recorder"].calls
+    ctl = captured["ctl"]
+    unsolved = []
+    for t, memory, kw in captured["slipping"]:
+        sample = np.array([t, kw["V_x"], kw["Omega"], kw["demand"], kw["N"], kw["M"][0], kw["M"][1], 0.0])
+        _, _, _, w, p0, lbx, ubx, lbg, ubg, lam_x, lam_a = (np.asarray(v, dtype=float).ravel()
+                                                           for v in ctl.prepare(memory, sample))
+        call = {"x0": w, "p": np.concatenate([p0, w]), "lbx": lbx, "ubx": ubx, "lbg": lbg, "ubg": ubg}
+        if memory[1]:
+            call.update(lam_x0=lam_x, lam_g0=lam_a)
+        unsolved.append((t, kw, call))
+    return ctl, captured["recorder"].calls, unsolved
 
 
 def variant_python(scn):
@@ -225,6 +255,31 @@ def condensed_args(d) -> dict:
     return {"h": Hc, "g": qc, "a": Ac, "lba": lba, "uba": uba, "lbx": lbz, "ubx": ubz, "x0": z0}
 
 
+def slip_report(ctl, unsolved, solvers, names, n_x) -> None:
+    """The QPs of the slipping samples (not solved by the controller, which makes the recovery move there)."""
+    qps = [QP(ctl, c) for _, _, c in unsolved]
+    cond = [np.linalg.cond(q.condensed(n_x)[0]) for q in qps]
+    k = int(np.argmax(cond))
+    t, kw, _ = unsolved[k]
+    v_s = ctl.tire.params.tire_radius * kw["Omega"] - kw["V_x"]
+    print(f"\nthe {len(qps)} samples where the tire slipped (the recovery move, no QP solved): the QP the controller "
+          f"would have solved there, linearised at the rollout from the slipping state; cond(condensed H) median "
+          f"{np.median(cond):.3g}, largest {cond[k]:.3g} at t = {t:.2f} s (V_x {kw['V_x']:.3f} m/s, v_s "
+          f"{v_s:+.3f} m/s, demand {kw['demand']:.0f} N*m, mu_s belief {kw['M'][0]:.3f}; rollout defect "
+          f"{qps[k].defect:.2g}):")
+    q, d = qps[k], qps[k].condensed(n_x)
+    with quiet_casadi():
+        T_ref, _, _, ok_ref = solve(reference(ctl), q.sparse_args(warm=False), n_x)
+        print(f"  reference (qpOASES sparse, cold) T0 = {T_ref:.4f} N*m {'ok' if ok_ref else 'FAILED'}")
+        for name in names:
+            for form, solver in zip(("sparse", "condensed"), solvers[name]):
+                if isinstance(solver, str):
+                    continue
+                T0, _, _, ok = solve(solver, q.sparse_args(), n_x) if form == "sparse" else \
+                    solve(solver, condensed_args(d), 0)
+                print(f"  {name:<10} {form:<9} T0 = {T0:>12.4f} N*m  {'ok' if ok else 'FAILED'}")
+
+
 def pct(v, q):
     return float(np.percentile(v, q)) if len(v) else float("nan")
 
@@ -240,7 +295,7 @@ def main(argv=None) -> int:
     scn = load_scenario(args.file)
     print(f"python {sys.version.split()[0]}, casadi {ca.__version__}, numpy {np.__version__}, {os.cpu_count()} CPUs; "
           f"load average {load()} at start; scenario {Path(args.file).stem}")
-    ctl, calls = record(scn)
+    ctl, calls, unsolved = record(scn)
     calls = calls[:: args.every]
     horizon = ctl.config.horizon
     n_x = 2 * horizon
@@ -258,6 +313,10 @@ def main(argv=None) -> int:
         print(f"cond(condensed H): median {np.median(conds):.3g}; the five largest: " +
               ", ".join(f"QP {i * args.every} (V_x {calls[i]['p'][0]:.3f} m/s): {conds[i]:.3g}"
                         for i in worst))
+        if unsolved:
+            sc = [np.linalg.cond(QP(ctl, c).condensed(n_x)[0]) for _, _, c in unsolved]
+            print(f"the {len(sc)} slipping samples' QPs (not solved by the controller): cond median "
+                  f"{np.median(sc):.3g}, largest {np.max(sc):.3g}")
         return 0
     ref_solver = reference(ctl)
     ref = []
@@ -331,6 +390,8 @@ def main(argv=None) -> int:
         print(f"  {name:<10} {form:<9} T0 = {r['T'][k]:>12.4f} N*m  {'ok' if r['ok'][k] else 'FAILED'}")
     worst = np.argsort(conds)[::-1][:5]
     print("the five largest cond(H): " + ", ".join(f"QP {i * args.every}: {conds[i]:.3g}" for i in worst))
+    if unsolved:
+        slip_report(ctl, unsolved, solvers, names, n_x)
     print(f"load average {load()} at the end")
     return 0
 
