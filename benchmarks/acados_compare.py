@@ -20,6 +20,11 @@ observer and friction estimator, the hybrid IDAS plant):
   fallback, one column per configuration of
   :data:`benchmarks.acados_mpc.CONFIGS`.
 
+Before the timed runs each acados configuration is checked on the Python
+path's own trajectory: fed its inputs sample by sample (and its previous
+torque), how far its torque is from the Python path's (``--no-replay`` skips
+it); and acados's IRK step against the rollout's implicit Euler step.
+
 The step timed is the loop's own ``step_times`` (``ClosedLoop.__call__`` and
 ``CompiledLoop.__call__`` minus the sensors' ``measure``): the slip observer,
 the estimator and the control law, what a car's controller computes per
@@ -77,6 +82,20 @@ def variant(scn, implementation: str):
     return parse_scenario(data, scn.file)
 
 
+def replay(scn, config, calls, build_root: Path) -> np.ndarray:
+    """|acados torque - Python torque| at every sample of a Python-path run, fed its inputs one by one."""
+    from mpc.closed_loop import build_controller
+    from acados_mpc import AcadosLaw, build_ocp_solver
+
+    _, ctl, _, _ = build_controller(variant(scn, "python"))
+    law = AcadosLaw(ctl, build_ocp_solver(ctl, config, build_root, salt=f"{scn.file}#replay"), rollout=config.rollout)
+    diffs = []
+    for t, kw, torque, before in calls:
+        law._T_prev = before  # the torque the Python path applied at the previous sample
+        diffs.append(abs(law(t, **kw) - torque))
+    return np.array(diffs)
+
+
 def run(scn, implementation: str, solvers: dict, build_root: Path, repeat: int = 0):
     """One closed-loop run: per-step times [ms], the result, fallbacks, acados's own solve times [ms]."""
     from mpc.closed_loop import build_controller
@@ -87,6 +106,17 @@ def run(scn, implementation: str, solvers: dict, build_root: Path, repeat: int =
     scn_run = variant(scn, "python" if acados else implementation)
     loop, ctl, sample_time, _ = build_controller(scn_run)
     law = None
+    calls: list = []
+    if implementation == "python":  # the law's inputs and torques, for replay()
+        python_law = loop.law
+
+        def recording(t, **kw):
+            before = calls[-1][2] if calls else 0.0
+            torque = python_law(t, **kw)
+            calls.append((t, kw, torque, before))
+            return torque
+
+        loop.law = recording
     if acados:
         config = solvers["configs"][implementation.split(":", 1)[1]]
         key = (scn.file, config.name, repeat)
@@ -110,6 +140,7 @@ def run(scn, implementation: str, solvers: dict, build_root: Path, repeat: int =
     failures = len(law.failures) if law is not None else len(ctl.failures)
     capped = None if law is not None else sum(bool(getattr(r, "capped", False)) for r in ctl.records)
     # the loop's own step time: ClosedLoop.__call__ (and CompiledLoop's) minus the sensors' measure
+    solvers["calls"] = calls if implementation == "python" else solvers.get("calls", [])
     return np.array(loop.step_times), result, failures, np.array(own), capped
 
 
@@ -133,6 +164,8 @@ def main(argv=None) -> int:
     ap.add_argument("files", nargs="*", help="scenario files (default: the shipped MPC scenarios listed in the source)")
     ap.add_argument("--repeats", type=int, default=1, help="closed-loop runs per implementation, alternating")
     ap.add_argument("--configs", default=None, help="acados configurations, comma-separated (default: all)")
+    ap.add_argument("--no-replay", action="store_true",
+                    help="skip feeding each acados configuration the Python path's inputs sample by sample")
     ap.add_argument("--build-dir", default=str(Path(tempfile.gettempdir()) / f"tiremodel-acados-{os.getuid()}"),
                     help="where the acados solvers are generated and compiled (kept as a cache)")
     args = ap.parse_args(argv)
@@ -199,6 +232,12 @@ def main(argv=None) -> int:
                 steps[name].append(s)
                 last[name] = (result, fails, own, capped)
         py_med = float(np.median(np.concatenate(steps["python"])))
+        if not args.no_replay:
+            for name in names:
+                if name.startswith("acados:"):
+                    d = replay(scn, configs[name.split(":", 1)[1]], solvers["calls"], build_root)
+                    print(f"{f.stem:<22} {name}: fed the Python path's inputs sample by sample, |T - T_python| "
+                          f"median {np.median(d):.2g}, max {np.max(d):.2g} N*m over {len(d)} samples")
         for name in names:
             s = np.concatenate(steps[name])
             result, fails, own, capped = last[name]
