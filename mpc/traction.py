@@ -77,12 +77,13 @@ class MPCConfig:
         applied instead. None: no budget (the default, since simulations on a
         shared machine are not real time).
     max_qp_iterations : int
-        The cap on the QP solver's iterations per solve (qrqp's active-set
-        changes). A QP cut at the cap counts as a failure: the shifted
-        previous plan is applied and the sample is counted as ``capped``. With
-        the warm start and the cold retry a sample makes at most
-        ``2 * iterations * max_qp_iterations`` QP iterations: that is its
-        worst case. Default 50.
+        The budget of QP solver iterations (qrqp's active-set changes) of one
+        sample: its real-time iterations, warm starts and cold retries
+        together never make more. A QP cut by it counts as a failure: the
+        shifted previous plan is applied and the sample is counted as
+        ``capped`` (so is a warm start cut at half the budget, which leaves the
+        cold retry the rest). It bounds a sample's time
+        (``benchmarks/RESULTS.md``: the worst case). Default 50.
     """
 
     horizon: int = 20
@@ -129,6 +130,10 @@ class SolveRecord:
     success: bool
     torque: float
     capped: bool = False
+
+
+QP_FEASIBILITY = 1e-6
+"""The largest violation of its own constraints a QP answer may have [the constraint's unit] to be used."""
 
 
 class Action(enum.IntEnum):
@@ -199,6 +204,7 @@ class TractionMPC:
         self._build_prepare()
         self._build_finish()
         self._prepare = BufferedFunction(self.prepare)
+        self._violation = BufferedFunction(self.qp_violation)
         self._finish = BufferedFunction(self.finish)
         self.records: list[SolveRecord] = []
         self.failures: list[tuple[float, str, tuple[float, float]]] = []
@@ -267,14 +273,21 @@ class TractionMPC:
         b = ca.substitute(g, w, ca.DM.zeros(self.n_w))
         self.qp_data = ca.Function("mpc_qp_data", [params, lbg, ubg], [h, q, A, lbg - b, ubg - b],
                                    ["p", "lbg", "ubg"], ["h", "g", "a", "lba", "uba"])
+        # the largest violation of the QP's own constraints by an answer: qrqp has been seen to report
+        # success on answers that break the linearised dynamics by 1 m/s (an ill-conditioned KKT system)
+        lbx, ubx = ca.SX.sym("lbx", self.n_w), ca.SX.sym("ubx", self.n_w)
+        violation = ca.mmax(ca.vertcat(lbg - g, g - ubg, lbx - w, w - ubx))
+        self.qp_violation = ca.Function("mpc_qp_violation", [params, lbg, ubg, lbx, ubx, w], [violation],
+                                        ["p", "lbg", "ubg", "lbx", "ubx", "w"], ["violation"])
         opts: dict[str, Any] = {"error_on_fail": False}
-        if cfg.qp_solver == "qrqp":
-            opts.update(print_iter=False, print_header=False, print_info=False, max_iter=cfg.max_qp_iterations)
-        elif cfg.qp_solver == "osqp":
+        if cfg.qp_solver == "osqp":
             opts.update({"osqp": {"verbose": False, "eps_abs": 1e-7, "eps_rel": 1e-7,
                                   "max_iter": max(cfg.max_qp_iterations, 10000)}})
         try:
-            self.conic = ca.conic("mpc_qp", cfg.qp_solver, {"h": h.sparsity(), "a": A.sparsity()}, opts)
+            if cfg.qp_solver == "qrqp":
+                self.conic = qrqp("mpc_qp", {"h": h.sparsity(), "a": A.sparsity()}, cfg.max_qp_iterations)
+            else:
+                self.conic = ca.conic("mpc_qp", cfg.qp_solver, {"h": h.sparsity(), "a": A.sparsity()}, opts)
         except RuntimeError as exc:
             raise ParameterError("qp_solver", cfg.qp_solver, f"is not a usable CasADi conic plugin: {exc}") from None
         self._qp = _ConicQP(self)
@@ -460,7 +473,8 @@ class TractionMPC:
                 lam_x, lam_a = lam_x0.ravel().copy(), lam_a0.ravel().copy()
             for _ in range(cfg.iterations):
                 w_new, lam, it, cap, why = self._iterate(np.concatenate([p0, w]), w, bounds,
-                                                         (lam_x, lam_a) if warm else None)
+                                                         (lam_x, lam_a) if warm else None,
+                                                         cfg.max_qp_iterations - iterations)
                 iterations += it
                 capped = capped or cap
                 if w_new is None:
@@ -480,17 +494,23 @@ class TractionMPC:
         return torque
 
     def _iterate(self, p: np.ndarray, w: np.ndarray, bounds: dict[str, np.ndarray],
-                 lam: tuple[np.ndarray, np.ndarray] | None
+                 lam: tuple[np.ndarray, np.ndarray] | None, budget: int
                  ) -> tuple[np.ndarray | None, tuple[np.ndarray, np.ndarray], int, bool, str]:
         """One real-time iteration: the QP from the warm start, and once more from a cold one if that fails.
 
         qrqp can stall on degenerate active sets that a fresh start avoids.
-        Returns the new iterate (None on failure), its multipliers, the QP
-        iterations, whether a solve was cut at the cap, and the status.
+        The attempts share ``budget`` QP iterations, the warm start at most
+        :func:`warm_share` of ``max_qp_iterations``. Returns the new iterate
+        (None on failure), its multipliers, the QP iterations, whether a solve
+        was cut by the budget, and the status.
         """
         iterations, capped, status = 0, False, "failed"
         for warm in (True, False) if lam is not None else (False,):
-            args: dict[str, Any] = {"x0": w, "p": p, **bounds}
+            if budget - iterations <= 0:
+                return None, (w, w), iterations, True, "Maximum number of iterations reached"
+            # a warm start that stalls leaves the cold retry (some 20 iterations here) half of the budget
+            limit = budget - iterations if not warm else min(budget, warm_share(self.config.max_qp_iterations))
+            args: dict[str, Any] = {"x0": w, "p": p, "max_iter": limit, **bounds}
             if warm and lam is not None:
                 args.update(lam_x0=lam[0], lam_g0=lam[1])
             try:
@@ -506,7 +526,12 @@ class TractionMPC:
             w_new = np.asarray(sol["x"], dtype=float).ravel()
             if not np.all(np.isfinite(w_new)):
                 status = "non-finite solution"
-            elif stats.get("success", False):
+            elif not stats.get("success", False):
+                pass
+            elif (violation := float(self._violation(p, bounds["lbg"], bounds["ubg"], bounds["lbx"], bounds["ubx"],
+                                                     w_new)[0][0, 0])) > QP_FEASIBILITY:
+                status = f"infeasible answer: a constraint broken by {violation:.3g}"
+            else:
                 return w_new, (np.asarray(sol["lam_x"], dtype=float).ravel(),
                                np.asarray(sol["lam_g"], dtype=float).ravel()), iterations, capped, "success"
         return None, (w, w), iterations, capped, status
@@ -521,21 +546,46 @@ class _ConicQP:
 
     def __init__(self, mpc: TractionMPC) -> None:
         self._data = mpc.qp_data
+        self._mpc = mpc
         self._conic = mpc.conic
+        self._capped: dict[int, ca.Function] = {}
 
     def __call__(self, *, x0: np.ndarray, p: np.ndarray, lbx: np.ndarray, ubx: np.ndarray, lbg: np.ndarray,
-                 ubg: np.ndarray, lam_x0: np.ndarray | None = None, lam_g0: np.ndarray | None = None
-                 ) -> dict[str, Any]:
+                 ubg: np.ndarray, lam_x0: np.ndarray | None = None, lam_g0: np.ndarray | None = None,
+                 max_iter: int | None = None) -> dict[str, Any]:
         h, g, a, lba, uba = self._data(p, lbg, ubg)
         args = {"h": h, "g": g, "a": a, "lba": lba, "uba": uba, "lbx": lbx, "ubx": ubx, "x0": x0}
         if lam_x0 is not None:
             args.update(lam_x0=lam_x0, lam_a0=lam_g0)
+        self._conic = self._solver(max_iter)
         sol = self._conic(**args)
         return {"x": sol["x"], "lam_x": sol["lam_x"], "lam_g": sol["lam_a"]}
+
+    def _solver(self, max_iter: int | None) -> ca.Function:
+        """The conic solver allowed ``max_iter`` iterations (qrqp; another plugin keeps its own limits)."""
+        cfg = self._mpc.config
+        if max_iter is None or cfg.qp_solver != "qrqp" or max_iter == cfg.max_qp_iterations:
+            return self._mpc.conic
+        if max_iter not in self._capped:
+            self._capped[max_iter] = qrqp(f"mpc_qp_{max_iter}", self._mpc.conic, max_iter)
+        return self._capped[max_iter]
 
     def stats(self) -> dict[str, Any]:
         """The conic solver's statistics of the last solve."""
         return dict(self._conic.stats())
+
+
+def warm_share(max_qp_iterations: int) -> int:
+    """The QP iterations a warm start may take of a sample's budget: half, so that a stall leaves a cold retry."""
+    return max(1, max_qp_iterations // 2)
+
+
+def qrqp(name: str, structure: ca.Function | dict[str, ca.Sparsity], max_iter: int) -> ca.Function:
+    """qrqp, silent, allowed ``max_iter`` iterations, for the QP structure of ``structure`` (a conic or its sparsities)."""
+    if isinstance(structure, ca.Function):
+        structure = {"h": structure.sparsity_in("h"), "a": structure.sparsity_in("a")}
+    return ca.conic(name, "qrqp", structure, {"error_on_fail": False, "print_iter": False, "print_header": False,
+                                              "print_info": False, "max_iter": max_iter})
 
 
 def _shift(v: ca.SX, stride: int = 1) -> ca.SX:

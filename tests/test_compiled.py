@@ -110,7 +110,7 @@ def test_a_qp_cut_at_its_cap_applies_the_shifted_plan_and_is_counted():
     assert normal.records[-1].success and normal.records[-1].iterations > 1
     rec = capped.records[-1]
     assert rec.capped and not rec.success and rec.status == "Maximum number of iterations reached"
-    assert rec.iterations == 2  # the warm start and the cold retry, one iteration each
+    assert rec.iterations == 1  # the sample's whole budget: no cold retry is left
     lo, hi = capped.torque_bounds(V, 1460.0, N, M)
     assert hi < 1460.0
     assert T == pytest.approx(min(max(plan[1], lo), hi), abs=1e-12)
@@ -123,7 +123,7 @@ def test_a_stalling_qp_is_cut_at_its_cap_in_closed_loop(implementation):
     _, summary = simulate_closed_loop(scn)
     assert summary["capped"] > 0
     assert summary["failures"] >= 1
-    assert summary["qp_iterations"]["max"] <= 2 * 3  # warm + cold, at the cap each
+    assert summary["qp_iterations"]["max"] <= 3  # the sample's budget, warm start and cold retry together
 
 
 def test_the_cap_gives_the_same_fallbacks_in_both_implementations():
