@@ -239,14 +239,27 @@ def reference(ctl) -> ca.Function:
                     {"error_on_fail": False, **OPTIONS["qpoases"]})
 
 
+FEASIBILITY = 1e-6
+"""An answer breaking a constraint or bound of its QP by more is a failure (the controller's QP_FEASIBILITY)."""
+
+
+def violation(args: dict, x: np.ndarray) -> float:
+    """The largest violation of the QP's rows and bounds by ``x``."""
+    Ax = np.asarray(ca.mtimes(ca.DM(args["a"]), ca.DM(x))).ravel()
+    return float(np.max(np.concatenate([args["lba"] - Ax, Ax - args["uba"], args["lbx"] - x, x - args["ubx"]])))
+
+
 def solve(solver, args: dict, first: int) -> tuple[float, float, int, bool]:
-    """(first torque, time ms, iterations, success) of one solve; ``first``: the index of U_0."""
+    """(first torque, time ms, iterations, success) of one solve; ``first``: the index of U_0.
+
+    Success: the solver says so, the answer is finite and within :data:`FEASIBILITY` of its constraints.
+    """
     start = time.perf_counter()
     sol = solver(**args)
     ms = (time.perf_counter() - start) * 1e3
     st = solver.stats()
     x = np.asarray(sol["x"]).ravel()
-    ok = bool(st.get("success", False)) and bool(np.all(np.isfinite(x)))
+    ok = bool(st.get("success", False)) and bool(np.all(np.isfinite(x))) and violation(args, x) <= FEASIBILITY
     return float(x[first]), ms, int(st.get("iter_count", -1)), ok
 
 
@@ -358,7 +371,7 @@ def main(argv=None) -> int:
         print(f"{name:<10} {form:<9} {int(np.sum(~r['ok'])):>4} {np.median(r['ms']):>7.3f} {pct(r['ms'], 99):>7.3f} "
               f"{np.max(r['ms']):>7.2f} {np.median(r['it']):>6.0f} {np.max(r['it']):>6} | {dmed:>9.2e} {dmax:>9.2e} "
               f"{int(np.sum(d > 1.0)):>6}")
-    print("fail = not successful or not finite; |dT0| = |first torque - reference| [N*m] over the solves both "
+    print("fail = not successful, not finite, or a constraint broken by more than 1e-6; |dT0| = |first torque - reference| [N*m] over the solves both "
           "succeeded on; it = the plugin's iter_count (-1: not reported)\n")
 
     if "qrqp" in names:
