@@ -275,22 +275,31 @@ def slip_report(ctl, unsolved, solvers, names, n_x) -> None:
     k = int(np.argmax(cond))
     t, kw, _ = unsolved[k]
     v_s = ctl.tire.params.tire_radius * kw["Omega"] - kw["V_x"]
-    print(f"\nthe {len(qps)} samples where the tire slipped (the recovery move, no QP solved): the QP the controller "
+    print(f"\n(cold: the sparse QP without the warm start's multipliers) the {len(qps)} samples where the tire slipped (the recovery move, no QP solved): the QP the controller "
           f"would have solved there, linearised at the rollout from the slipping state; cond(condensed H) median "
           f"{np.median(cond):.3g}, largest {cond[k]:.3g} at t = {t:.2f} s (V_x {kw['V_x']:.3f} m/s, v_s "
           f"{v_s:+.3f} m/s, demand {kw['demand']:.0f} N*m, mu_s belief {kw['M'][0]:.3f}; rollout defect "
           f"{qps[k].defect:.2g}):")
-    q, d = qps[k], qps[k].condensed(n_x)
+    cond_forms = [q.condensed(n_x) for q in qps]
     with quiet_casadi():
-        T_ref, _, _, ok_ref = solve(reference(ctl), q.sparse_args(warm=False), n_x)
-        print(f"  reference (qpOASES sparse, cold) T0 = {T_ref:.4f} N*m {'ok' if ok_ref else 'FAILED'}")
+        ref_solver = reference(ctl)
+        ref = np.array([(lambda r: r[0] if r[3] else np.nan)(solve(ref_solver, q.sparse_args(warm=False), n_x))
+                        for q in qps])
+        print(f"  reference (qpOASES sparse, cold): solved {int(np.sum(np.isfinite(ref)))} of {len(qps)}; "
+              f"at the largest cond T0 = {ref[k]:.4f} N*m")
         for name in names:
-            for form, solver in zip(("sparse", "condensed"), solvers[name]):
+            sparse, condensed = solvers[name]
+            for form, solver in (("sparse", sparse), ("cold", sparse), ("condensed", condensed)):
                 if isinstance(solver, str):
                     continue
-                T0, _, _, ok = solve(solver, q.sparse_args(), n_x) if form == "sparse" else \
-                    solve(solver, condensed_args(d), 0)
-                print(f"  {name:<10} {form:<9} T0 = {T0:>12.4f} N*m  {'ok' if ok else 'FAILED'}")
+                res = [solve(solver, q.sparse_args(warm=form == "sparse"), n_x) if form != "condensed" else
+                       solve(solver, condensed_args(d), 0) for q, d in zip(qps, cond_forms)]
+                T = np.array([r[0] for r in res])
+                ok = np.array([r[3] for r in res])
+                good = ok & np.isfinite(ref)
+                dmax = float(np.max(np.abs(T[good] - ref[good]))) if good.any() else float("nan")
+                print(f"  {name:<10} {form:<9} failed {int(np.sum(~ok)):>3} of {len(qps)}; |dT0| max {dmax:.2g} N*m; "
+                      f"at the largest cond T0 = {T[k]:.4f} N*m {'ok' if ok[k] else 'FAILED'}")
 
 
 def pct(v, q):
