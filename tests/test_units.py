@@ -2,14 +2,20 @@
 
 from __future__ import annotations
 
+import hashlib
+import json
 import math
-from collections.abc import Callable
+import tomllib
+from collections.abc import Callable, Iterator
+from pathlib import Path
 
 import numpy as np
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
+from scenarios.library import shipped_scenarios
+from tiremodel import units
 from tiremodel.errors import ParameterError
 from tiremodel.units import Kind, to_si, ureg, vector_to_si
 
@@ -208,3 +214,209 @@ def test_junk_raises_only_parameter_error(convert: Callable[[object, Kind, str],
         convert(value, Kind.LENGTH, "x")
     except ParameterError:
         pass
+
+
+# -- the memo of pint's verdicts -------------------------------------------------------------
+def _forget_memo() -> None:
+    """Forget what this process read or derived from the memo (as a fresh process would)."""
+    for cached in (units._memo_path, units._memo, units._factor):
+        cached.cache_clear()
+
+
+@pytest.fixture
+def cache_home(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> Iterator[Path]:
+    """A fresh, private cache directory (pint's definitions are parsed again, once)."""
+    monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path))
+    _forget_memo()
+    yield tmp_path / "tiremodel"
+    _forget_memo()
+
+
+def _pint_must_not_answer(unit_text: str) -> units._Verdict:
+    pytest.fail(f"pint was asked about {unit_text!r}")
+
+
+def _shipped_units() -> set[str]:
+    """Every unit written in the shipped scenarios."""
+    found: set[str] = set()
+
+    def walk(value: object) -> None:
+        if isinstance(value, dict):
+            if isinstance(value.get("unit"), str):
+                found.add(value["unit"].strip())
+            for key, item in value.items():
+                if key not in ("name", "description"):
+                    walk(item)
+        elif isinstance(value, list):
+            for item in value:
+                walk(item)
+        elif isinstance(value, str):
+            match = units._QUANTITY_RE.fullmatch(value) or units._LIST_RE.fullmatch(value)
+            if match and match["unit"]:
+                found.add(match["unit"])
+
+    for path in shipped_scenarios():
+        walk(tomllib.loads(path.read_text()))
+    return found
+
+
+# Units beside those of the reference page and the scenarios: every kind's own, wrong ones, offset, unknown,
+# overflowing, prefixed, with powers and parentheses, odd spellings.
+OTHER_UNITS = [
+    *(kind.si_unit for kind in Kind), *(kind.example for kind in Kind),
+    "kg", "g", "t", "lb", "lbm", "oz", "N", "kN", "lbf", "J", "W", "hp", "Hz", "kHz", "1/s", "rad", "deg", "sr",
+    "rpm", "rps", "deg/s", "rad/min", "km/h", "mph", "kn", "mi/hr", "ft/s^2", "g0", "G", "percent", "%",
+    "ppm", "dimensionless", "degC", "degF", "kelvin", "km**9999999", "m**-2", "(s/ft)^2", "s/ft", "N*m/s",
+    "lbf*ft", "kgf*m", "kg*m", "N*s", "N/m^2", "kPa", "MPa", "bar", "atm", "psi", "in", "ft", "mm", "um",
+    "furlong", "parsec", "light_year", "minute", "hour", "day", "ms", "us", "ns", "mA", "V", "ohm", "mol", "cd",
+    "foo", "kg/", "m m", "m/s/s", "kilogram meter ** 2", "meter / second", "1e3 m",
+]
+MEMO_UNITS = sorted(_shipped_units() | {u for us in REFERENCE_UNITS.values() for u in us} | set(OTHER_UNITS))
+
+
+@pytest.fixture(scope="module")
+def memo_on_disk(tmp_path_factory: pytest.TempPathFactory) -> Iterator[dict[str, units._Verdict]]:
+    """The memo after every unit of MEMO_UNITS was converted once (through pint), as a new process reads it."""
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setenv("XDG_CACHE_HOME", str(tmp_path_factory.mktemp("cache")))
+        _forget_memo()
+        for unit in MEMO_UNITS:
+            for kind in Kind:
+                try:
+                    to_si(f"1 {unit}", kind, "x")
+                except ParameterError:
+                    pass
+        _forget_memo()
+        yield units._memo()
+    _forget_memo()
+
+
+def test_the_memo_names_the_pint_it_was_written_by(memo_on_disk: dict[str, units._Verdict]) -> None:
+    import pint
+
+    path, _ = units._memo_path()
+    assert path.name == f"pint-{pint.__version__}.verdicts" and path.parent.name == "tiremodel"
+    assert set(MEMO_UNITS) <= set(memo_on_disk)
+
+
+@pytest.mark.parametrize("unit", MEMO_UNITS)
+def test_the_memo_holds_exactly_pint_s_verdict(memo_on_disk: dict[str, units._Verdict], unit: str) -> None:
+    verdict = memo_on_disk[unit]
+    assert verdict == units._pint_verdict(unit)  # the same words, the same factors to the last bit
+    for name, factor in verdict.factors:
+        kind = Kind[name]
+        assert factor == float(ureg.Quantity(1.0, ureg.parse_units(unit)).to(kind.si_unit).magnitude)
+
+
+@pytest.mark.parametrize("unit", MEMO_UNITS)
+def test_conversion_from_the_memo_is_pint_s(memo_on_disk: dict[str, units._Verdict], unit: str,
+                                            monkeypatch: pytest.MonkeyPatch) -> None:
+    def outcome() -> list[float | str]:
+        out: list[float | str] = []
+        for kind in Kind:
+            try:
+                out.append(to_si(f"1.5 {unit}", kind, "x"))
+            except ParameterError as err:
+                out.append(str(err))
+        return out
+
+    monkeypatch.setattr(units, "_memo_path", lambda: None)
+    monkeypatch.setattr(units, "_memo", dict)  # knows nothing: pint answers every time
+    units._factor.cache_clear()
+    from_pint = outcome()
+    monkeypatch.setattr(units, "_memo", lambda: memo_on_disk)
+    monkeypatch.setattr(units, "_pint_verdict", _pint_must_not_answer)
+    units._factor.cache_clear()
+    try:
+        assert outcome() == from_pint
+    finally:
+        units._factor.cache_clear()
+
+
+def test_a_unit_seen_before_is_converted_without_pint(cache_home: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    assert to_si("3 ft", Kind.LENGTH, "x") == ureg.Quantity(3.0, "ft").to("m").magnitude
+    _forget_memo()
+    monkeypatch.setattr(units, "_pint_verdict", _pint_must_not_answer)
+    assert to_si("3 ft", Kind.LENGTH, "x") == ureg.Quantity(3.0, "ft").to("m").magnitude
+    with pytest.raises(ParameterError, match=r'has unit "ft" \(a length\), expected a mass such as "kg"'):
+        to_si("3 ft", Kind.MASS, "x")
+    assert to_si("2 furlong", Kind.LENGTH, "x") == ureg.Quantity(2.0, "furlong").to("m").magnitude  # the seed
+
+
+def _rewrite(path: Path, change: Callable[[dict, dict], None], *, checksum: bool = True) -> None:
+    """Change the memo's header and body (as parsed JSON) and write it back, with a valid checksum or not."""
+    header, _, body = path.read_bytes().partition(b"\n")
+    head, entries = json.loads(header), json.loads(body)
+    change(head, entries)
+    new_body = json.dumps(entries).encode()
+    if checksum:
+        head["sha256"] = hashlib.sha256(new_body).hexdigest()
+    path.write_bytes(json.dumps(head).encode() + b"\n" + new_body)
+
+
+def _set_inch(value: object) -> Callable[[dict, dict], None]:
+    def change(head: dict, entries: dict) -> None:
+        entries["in"] = value
+    return change
+
+
+CORRUPTIONS: dict[str, Callable[[Path], None]] = {
+    "truncated": lambda p: p.write_bytes(p.read_bytes()[: len(p.read_bytes()) // 2]),
+    "empty": lambda p: p.write_bytes(b""),
+    "binary junk": lambda p: p.write_bytes(bytes(range(256)) * 4),
+    "header only": lambda p: p.write_bytes(p.read_bytes().partition(b"\n")[0]),
+    "factor changed, checksum not": lambda p: _rewrite(p, _set_inch(["a length", {"LENGTH": 0.0255}]),
+                                                       checksum=False),
+    "written by another pint": lambda p: _rewrite(p, lambda h, e: (h.update(fingerprint="0" * 64),
+                                                                   e.update({"in": ["a length", {"LENGTH": 9.0}]}))),
+    "another format": lambda p: _rewrite(p, lambda h, e: (h.update(format=0),
+                                                          e.update({"in": ["a length", {"LENGTH": 9.0}]}))),
+    "factor a string": lambda p: _rewrite(p, _set_inch(["a length", {"LENGTH": "0.0254"}])),
+    "factor an integer": lambda p: _rewrite(p, _set_inch(["a length", {"LENGTH": 1}])),
+    "factor infinite": lambda p: p.write_bytes(p.read_bytes().replace(b'"in":["a length",{"LENGTH":0.0254}]',
+                                                                      b'"in":["a length",{"LENGTH":Infinity}]')),
+    "unknown kind": lambda p: _rewrite(p, _set_inch(["a length", {"LENGHT": 0.0254}])),
+    "not a pair": lambda p: _rewrite(p, _set_inch("a length")),
+    "body a list": lambda p: _rewrite(p, lambda h, e: e.clear()) or p.write_bytes(
+        p.read_bytes().replace(b"\n{}", b"\n[]")),
+}
+
+
+@pytest.mark.parametrize("corrupt", list(CORRUPTIONS.values()), ids=list(CORRUPTIONS))
+def test_a_corrupt_or_stale_memo_is_never_believed(cache_home: Path, corrupt: Callable[[Path], None]) -> None:
+    expected = ureg.Quantity(1.0, "in").to("m").magnitude
+    assert to_si("1 in", Kind.LENGTH, "x") == expected
+    path, _ = units._memo_path()
+    before = path.read_bytes()
+    corrupt(path)
+    assert path.read_bytes() != before
+    _forget_memo()
+    assert to_si("1 in", Kind.LENGTH, "x") == expected  # pint answered
+    with pytest.raises(ParameterError, match=r'has unit "in" \(a length\), expected a mass'):
+        to_si("1 in", Kind.MASS, "x")
+    _forget_memo()
+    assert units._memo().get("in") == units._pint_verdict("in")  # and the memo was written again, right
+
+
+def test_without_a_writable_cache_pint_answers_every_time(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    (tmp_path / "file").write_text("not a directory")
+    monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path / "file"))
+    _forget_memo()
+    try:
+        assert to_si("2 ft", Kind.LENGTH, "x") == ureg.Quantity(2.0, "ft").to("m").magnitude
+        with pytest.raises(ParameterError, match="expected a time"):
+            to_si("2 ft", Kind.TIME, "x")
+    finally:
+        _forget_memo()
+
+
+def test_a_full_memo_forgets_unknown_units_first(cache_home: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.setattr(units, "_MEMO_LIMIT", 3)
+    monkeypatch.setattr(units, "_seed", dict)
+    for text in ("1 m", "1 foo", "1 s", "1 bar_", "1 kg"):
+        try:
+            to_si(text, Kind.LENGTH, "x")
+        except ParameterError:
+            pass
+    _forget_memo()
+    assert list(units._memo()) == ["m", "s", "kg"]

@@ -10,6 +10,14 @@ A bare number is taken as already in the SI unit of its kind. A string is a
 number followed by a unit that pint understands; a string holding only a
 number is SI as well.
 
+pint's verdict on a unit expression (its factor to the SI unit of every kind it
+has, or why it is rejected) is kept on disk, beside pint's definitions cache,
+one memo per installed pint: a unit seen before is converted without importing
+pint (0.3 s of a command's start). The memo is pint's own answers, never a
+table of ours: it is tied to the installed pint and to this module by a
+fingerprint, checked by a checksum, and a memo that is stale, corrupt or
+missing is ignored, so pint answers as if there were none.
+
 Pint treats the radian as dimensionless, which would let an angle pass for a
 pure number and a frequency pass for an angular velocity (``"1 Hz"`` would
 become 1 rad/s, not 2*pi rad/s). The kinds here therefore also count the power
@@ -33,17 +41,20 @@ from __future__ import annotations
 
 import enum
 import functools
+import hashlib
+import importlib.util
+import json
 import math
 import numbers
 import os
 import re
 import shutil
+import sys
 import tempfile
 from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
-
-import numpy as np
 
 from .errors import ParameterError
 
@@ -66,6 +77,11 @@ def _registry() -> pint.UnitRegistry:
     return registry
 
 
+def _cache_base() -> Path:
+    """The toolkit's cache directory (pint's definitions and the memo of its verdicts)."""
+    return Path(os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache") / "tiremodel"
+
+
 def _cached_registry(pint: Any) -> pint.UnitRegistry:
     """pint's default registry from its definitions cache (a fifth of the time of parsing them).
 
@@ -74,7 +90,7 @@ def _cached_registry(pint: Any) -> pint.UnitRegistry:
     processes that start together (a sweep's workers) only ever read a whole
     one. Without a usable cache directory the definitions are parsed as usual.
     """
-    base = Path(os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache") / "tiremodel"
+    base = _cache_base()
     cache = base / f"pint-{pint.__version__}"
     try:
         if cache.is_dir():
@@ -182,33 +198,208 @@ class _Rejected(Exception):
         self.rule = rule
 
 
+@functools.lru_cache(maxsize=1)
+def _kind_shapes() -> dict[Kind, tuple[Any, float] | None]:
+    """The shape (:func:`_shape`) of every kind, computed once."""
+    return {kind: kind.shape for kind in Kind}
+
+
 def _describe(unit: pint.Unit) -> str:
     """Words for the kind of ``unit`` (``"a pressure"``), for an error message."""
     shape = _shape(unit)
-    for kind in Kind:
-        if kind.shape == shape:
+    for kind, kind_shape in _kind_shapes().items():
+        if kind_shape == shape:
             return kind.noun
     return _other_nouns().get(shape, f"dimension {unit.dimensionality}") if shape else "an unusable unit"
 
 
+# -- pint's verdicts, and their memo on disk -------------------------------------------------
+@dataclass(frozen=True)
+class _Verdict:
+    """pint's verdict on one unit expression, for every kind at once.
+
+    Attributes
+    ----------
+    noun : str or None
+        Words for the unit's kind (``"a pressure"``), as in an error message;
+        None if pint does not know the unit.
+    factors : tuple of (str, float)
+        For each kind the unit has (by :class:`Kind` member name), the factor
+        that takes a magnitude in the unit to the kind's SI unit, exactly as
+        pint computes it; empty if it has none (a unit of no kind, an offset
+        unit, a conversion that overflows).
+    """
+
+    noun: str | None
+    factors: tuple[tuple[str, float], ...] = ()
+
+    def factor(self, unit_text: str, kind: Kind) -> float:
+        """The factor to ``kind``'s SI unit, or :class:`_Rejected` saying why there is none."""
+        if self.noun is None:
+            raise _Rejected(f'has an unknown unit "{unit_text}"')
+        for name, factor in self.factors:
+            if name == kind.name:
+                return factor
+        raise _Rejected(f'has unit "{unit_text}" ({self.noun}), expected {kind.noun} such as "{kind.example}"')
+
+    def to_json(self) -> Any:
+        return None if self.noun is None else [self.noun, dict(self.factors)]
+
+    @classmethod
+    def from_json(cls, raw: Any) -> _Verdict:
+        """A verdict as :meth:`to_json` wrote it; ValueError if it is not one."""
+        if raw is None:
+            return cls(None)
+        noun, factors = raw  # ValueError or TypeError if it is not a pair
+        if not isinstance(noun, str) or not isinstance(factors, dict):
+            raise ValueError("not a verdict")
+        for name, factor in factors.items():
+            if name not in Kind.__members__ or type(factor) is not float or not math.isfinite(factor):
+                raise ValueError("not a verdict")
+        return cls(noun, tuple(factors.items()))
+
+
+def _pint_verdict(unit_text: str) -> _Verdict:
+    """pint's verdict on ``unit_text``, from pint itself (imported if it was not)."""
+    registry = _registry()
+    try:
+        unit = registry.parse_units(unit_text)
+    except Exception:  # pint raises many types here, tokenize and assert among them
+        return _Verdict(None)
+    shape = _shape(unit)
+    factors = []
+    for kind, kind_shape in _kind_shapes().items():
+        if shape is None or shape != kind_shape:
+            continue
+        try:
+            factor = float(registry.Quantity(1.0, unit).to(kind.unit).magnitude)
+        except Exception:  # offset units, overflowing powers
+            continue
+        if math.isfinite(factor):
+            factors.append((kind.name, factor))
+    return _Verdict(_describe(unit), tuple(factors))
+
+
+_MEMO_FORMAT = 1
+_MEMO_LIMIT = 4096
+"""The most verdicts the memo keeps (the newest); about 60 bytes each on disk."""
+
+
+@functools.lru_cache(maxsize=1)
+def _memo_path() -> tuple[Path, str] | None:
+    """Where the memo of the installed pint lives, and its fingerprint; None if pint's installation is not found.
+
+    Found without importing pint: the fingerprint is the SHA-256 of the
+    RECORD of pint's distribution (every file installed, with its hash) and of
+    this module's source (the registry's additions, the kinds and their words).
+    Another pint, or a change here, is another fingerprint, and the memo
+    written under the old one is ignored.
+    """
+    try:
+        spec = importlib.util.find_spec("pint")
+        if spec is None or spec.origin is None:
+            return None
+        site = Path(spec.origin).parent.parent
+        infos = [entry for entry in os.scandir(site) if entry.is_dir() and
+                 entry.name.lower().startswith("pint-") and entry.name.endswith(".dist-info")]
+        if len(infos) != 1:
+            return None
+        digest = hashlib.sha256(Path(infos[0].path, "RECORD").read_bytes())
+        digest.update(Path(__file__).read_bytes())
+        digest.update(str(_MEMO_FORMAT).encode())
+    except (OSError, ValueError, ImportError):
+        return None
+    version = infos[0].name[len("pint-"):-len(".dist-info")]
+    return _cache_base() / f"pint-{version}.verdicts", digest.hexdigest()
+
+
+def _read_memo(path: Path, fingerprint: str) -> dict[str, _Verdict]:
+    """The verdicts of the memo at ``path``; empty if it is missing, of another fingerprint or corrupt.
+
+    The file is one line of header (its format, the fingerprint and the SHA-256
+    of the body), then the body, a JSON object of verdicts. A verdict that is
+    not one as written (whatever the checksum says) is left out, so pint
+    answers for it.
+    """
+    try:
+        header, _, body = path.read_bytes().partition(b"\n")
+        head = json.loads(header)
+        if (not isinstance(head, dict) or head.get("format") != _MEMO_FORMAT
+                or head.get("fingerprint") != fingerprint or head.get("sha256") != hashlib.sha256(body).hexdigest()):
+            return {}
+        entries = json.loads(body)
+        if not isinstance(entries, dict):
+            return {}
+    except (OSError, ValueError):
+        return {}
+    memo = {}
+    for text, raw in entries.items():
+        try:
+            memo[text] = _Verdict.from_json(raw)
+        except (TypeError, ValueError):
+            continue
+    return memo
+
+
+def _write_memo(path: Path, fingerprint: str, memo: Mapping[str, _Verdict]) -> None:
+    """Write the memo whole into a private file that is then renamed into place (readers see the old or the new)."""
+    kept = dict(memo)
+    # when full, the oldest go first, and of them first the units pint does not know (typing errors)
+    for text in sorted(kept, key=lambda text: kept[text].noun is not None)[:max(0, len(kept) - _MEMO_LIMIT)]:
+        del kept[text]
+    body = json.dumps({text: verdict.to_json() for text, verdict in kept.items()}, separators=(",", ":")).encode()
+    header = json.dumps({"format": _MEMO_FORMAT, "fingerprint": fingerprint,
+                         "sha256": hashlib.sha256(body).hexdigest()}).encode()
+    fd, tmp = tempfile.mkstemp(prefix=path.name + ".", dir=path.parent)
+    try:
+        with os.fdopen(fd, "wb") as file:
+            file.write(header + b"\n" + body)
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+
+
+@functools.lru_cache(maxsize=1)
+def _memo() -> dict[str, _Verdict]:
+    """The verdicts known without pint: the memo on disk, as read once by this process, and those added since."""
+    where = _memo_path()
+    return _read_memo(*where) if where else {}
+
+
+def _seed() -> dict[str, _Verdict]:
+    """pint's verdicts on every unit it defines, alone (names, symbols, aliases): written with the first memo of a
+    pint, so that a bare unit (``"20 furlong"``) needs no pint even the first time it is written."""
+    return {name: _pint_verdict(name) for name in _registry()._units}
+
+
+def _verdict(unit_text: str) -> _Verdict:
+    """pint's verdict on ``unit_text``: from the memo if it has it, else from pint, and then remembered."""
+    memo = _memo()
+    verdict = memo.get(unit_text)
+    if verdict is not None:
+        return verdict
+    verdict = _pint_verdict(unit_text)
+    where = _memo_path()
+    if where is not None:
+        try:
+            on_disk = _read_memo(*where)  # what other processes added since this one read it
+            where[0].parent.mkdir(parents=True, exist_ok=True)
+            fresh = _seed() if not on_disk and os.access(where[0].parent, os.W_OK) else {}
+            merged = {**fresh, **on_disk, **memo}
+            merged.pop(unit_text, None)
+            merged[unit_text] = verdict  # the newest last: the last to go when the memo is full
+            _write_memo(*where, merged)
+        except OSError:  # no writable cache directory: pint answers every time
+            pass
+    memo[unit_text] = verdict
+    return verdict
+
+
 @functools.lru_cache(maxsize=512)
 def _factor(unit_text: str, kind: Kind) -> float:
-    """The factor that takes a magnitude in ``unit_text`` to the SI unit of ``kind``."""
-    try:
-        unit = _registry().parse_units(unit_text)
-    except Exception:  # pint raises many types here, tokenize and assert among them
-        raise _Rejected(f'has an unknown unit "{unit_text}"') from None
-    factor = math.nan
-    if _shape(unit) == kind.shape:
-        try:
-            factor = float(_registry().Quantity(1.0, unit).to(kind.unit).magnitude)
-        except Exception:  # offset units, overflowing powers
-            pass
-    if not math.isfinite(factor):
-        raise _Rejected(
-            f'has unit "{unit_text}" ({_describe(unit)}), expected {kind.noun} such as "{kind.example}"'
-        )
-    return factor
+    """The factor that takes a magnitude in ``unit_text`` to the SI unit of ``kind`` (:class:`_Rejected` if none)."""
+    return _verdict(unit_text).factor(unit_text, kind)
 
 
 def _finite(number: float) -> float:
@@ -303,7 +494,8 @@ def _elements(value: Any, kind: Kind) -> tuple[float, ...]:
         convert = _number_text if unit else functools.partial(_scalar, kind=kind)  # type: ignore[assignment]
     else:
         items, unit, convert = value, "", functools.partial(_scalar, kind=kind)
-    if isinstance(items, np.ndarray) and items.ndim == 1:
+    numpy = sys.modules.get("numpy")  # an array can only come from a numpy already imported
+    if numpy is not None and isinstance(items, numpy.ndarray) and items.ndim == 1:
         items = items.tolist()
     if isinstance(items, (str, bytes)) or not isinstance(items, Sequence):
         raise _Rejected("is not a list")
