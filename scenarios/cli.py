@@ -51,6 +51,18 @@ def _version() -> str:
         return "unknown"
 
 
+class _VersionAction(argparse.Action):
+    """``--version``: the installed version, looked up only when asked (importlib.metadata is 15 ms of a start)."""
+
+    def __init__(self, option_strings: Sequence[str], dest: str = argparse.SUPPRESS, **kwargs: Any) -> None:
+        super().__init__(option_strings, dest, nargs=0, default=argparse.SUPPRESS, **kwargs)
+
+    def __call__(self, parser: argparse.ArgumentParser, namespace: argparse.Namespace, values: Any,
+                 option_string: str | None = None) -> None:
+        print(f"tiremodel {_version()}")
+        parser.exit()
+
+
 # -- outputs, checked before any work -------------------------------------------------------
 def check_outputs(inputs: Sequence[str | Path], outputs: dict[str, str | Path | None], *,
                   figures: Sequence[str] = ()) -> None:
@@ -126,10 +138,11 @@ def _load(file: str) -> Scenario:
 
     data = read_toml(file)
     check_sections(data, file)
-    from .dispatch import validate
     from .format import parse_scenario
 
     scn = parse_scenario(data, file)
+    from .dispatch import validate
+
     validate(scn)
     return scn
 
@@ -370,7 +383,7 @@ def _parser() -> argparse.ArgumentParser:
     ap = _Parser(prog="tiremodel", description="Tire (Friction Parameterized) on CasADi/IDAS: "
                                  "scenario simulation, traction control, optimal braking, scenario tests and sweeps")
     ap.add_argument("--debug", action="store_true", help="show tracebacks")
-    ap.add_argument("--version", action="version", version=f"tiremodel {_version()}")
+    ap.add_argument("--version", action=_VersionAction, help="show the version and exit")
     sub = ap.add_subparsers(dest="command", required=True, metavar="COMMAND")
     sp = sub.add_parser("simulate", help="run one scenario on the hybrid plant and write its results")
     sp.add_argument("file")

@@ -24,13 +24,15 @@ from __future__ import annotations
 from collections.abc import Mapping
 from dataclasses import dataclass
 from enum import Enum
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from tiremodel.errors import ScenarioError
-from tiremodel.results import SimulationResult
 from tiremodel.scenario import Scenario, read_section
 
 from .expect import measure, parse_expectations
+
+if TYPE_CHECKING:
+    from tiremodel.results import SimulationResult
 
 __all__ = ["OPEN_LOOP_KEYS", "RunKind", "Outcome", "controller_keys", "kind_of", "run_scenario", "validate"]
 

@@ -1,17 +1,22 @@
-"""The ``[expect]`` section: what an automated scenario test checks, and the figures it measures."""
+"""The ``[expect]`` section: what an automated scenario test checks, and the figures it measures.
+
+Checking the section imports neither NumPy nor the engine (a bad bound is reported at once); the figures are
+measured with the result's own arrays.
+"""
 
 from __future__ import annotations
 
+import math
 import operator
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass
-from typing import Any
-
-import numpy as np
+from typing import TYPE_CHECKING, Any
 
 from tiremodel.errors import ParameterError, ScenarioError
-from tiremodel.results import SimulationResult
 from tiremodel.units import Kind, to_si
+
+if TYPE_CHECKING:
+    from tiremodel.results import SimulationResult
 
 __all__ = ["Check", "CHECKS", "FIGURES", "SWEEP_FIGURES", "measure", "check_expectations", "parse_expectations"]
 
@@ -36,13 +41,13 @@ def _stopped(r: SimulationResult) -> bool:
 
 
 FIGURES: dict[str, Callable[[SimulationResult], float]] = {
-    "max_abs_slip": lambda r: float(np.max(np.abs(r.S))),
+    "max_abs_slip": lambda r: float(abs(r.S).max()),
     "mean_acceleration": _mean_acceleration,
     "stopping_distance": _stopping_distance,
     "stopping_time": _stopping_time,
-    "traction_fraction": lambda r: float(np.mean(r.mode == 0)),
+    "traction_fraction": lambda r: float((r.mode == 0).mean()),
     "final_speed": lambda r: float(r.V_x[-1]),
-    "max_abs_force": lambda r: float(np.max(np.abs(r.F_x))),
+    "max_abs_force": lambda r: float(abs(r.F_x).max()),
     "distance": lambda r: float(r.x[-1] - r.x[0]),
 }
 """Figures measured on every run (SI units), printed by ``tiremodel run``."""
@@ -142,8 +147,8 @@ def check_expectations(result: SimulationResult, expect: Mapping[str, Any], file
         else:
             check = CHECKS[key]
             value = figures[check.figure]
-            good = bool(np.isfinite(value) and check.compare(value, bound))
-            shown = "not stopped" if not np.isfinite(value) else f"{value:.6g}"
+            good = bool(math.isfinite(value) and check.compare(value, bound))
+            shown = "not stopped" if not math.isfinite(value) else f"{value:.6g}"
             lines.append(f"{check.figure} = {shown} {check.symbol} {bound:.6g}{'' if good else ' FAIL'}")
         ok = ok and good
     return ok, lines

@@ -2,6 +2,10 @@
 
 Every error names the file and the dotted key (``vehicle.mass``) and says what
 is wrong, as one line; it is a :class:`~tiremodel.errors.ScenarioError`.
+
+Every value is read and converted (units, profiles) before the engine's modules
+are imported to build the plant and the initial state: they load CasADi and
+NumPy, and a bad input is reported without them.
 """
 
 from __future__ import annotations
@@ -10,18 +14,20 @@ import copy
 import warnings
 from collections.abc import Mapping
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from tiremodel.errors import ParameterError, ScenarioError, spell, suggest
-from tiremodel.hybrid import InitialState
 from tiremodel.options import FrictionModel
 from tiremodel.parameters import IgnoredParameterWarning, TireParameters
-from tiremodel.plants import VehicleParameters
 from tiremodel.profiles import Basis, Profile, ProfileInterpolation
 from tiremodel.scenario import Scenario, read_section
 from tiremodel.units import Kind, to_si, vector_to_si
 
+from .expect import parse_expectations
 from .reading import SECTIONS, check_sections, read_toml
+
+if TYPE_CHECKING:
+    from tiremodel.plants import VehicleParameters
 
 __all__ = ["SECTIONS", "Scenario", "load_scenario", "parse_scenario", "read_section", "read_toml", "with_override"]
 
@@ -220,7 +226,9 @@ def parse_scenario(data: Mapping[str, Any], file: str = "<scenario>") -> Scenari
     if has_vehicle and has_rig:
         raise rd.fail("rig", "a scenario has either a [vehicle] (quarter car) or a [rig] (test rig), not both")
     inputs: dict[str, Profile] = {}
-    vehicle: VehicleParameters | None = None
+    vehicle_values: dict[str, float] = {}
+    normal: Profile | None = None  # the quarter car's, None for "auto" (its weight)
+    speed, omega = 0.0, None
     initial_sec = rd.section("initial")
     input_sec = rd.section("input")
     if has_rig:
@@ -238,31 +246,22 @@ def parse_scenario(data: Mapping[str, Any], file: str = "<scenario>") -> Scenari
             raise rd.fail("initial", "the test rig prescribes V_x and Omega; remove [initial]")
         if "torque" in input_sec:
             raise rd.fail("input.torque", "the test rig prescribes Omega; it takes no torque")
-        initial = InitialState()
     else:
         rd.section("vehicle", required=True)
-        try:
-            vehicle = VehicleParameters(
-                mass=rd.quantity("vehicle", "mass", Kind.MASS, positive=True),
-                wheel_inertia=rd.quantity("vehicle", "wheel_inertia", Kind.INERTIA, positive=True),
-                drag_area=rd.quantity("vehicle", "drag_area", Kind.AREA, 0.0, nonneg=True),
-                air_density=rd.quantity("vehicle", "air_density", Kind.DENSITY, 1.2, positive=True),
-                grade=rd.quantity("vehicle", "grade", Kind.DIMENSIONLESS, 0.0),
-            )
-        except ParameterError as exc:
-            raise rd.fail(f"vehicle.{exc.name}", f"{spell(exc.value)}: {exc.rule}") from None
+        vehicle_values = {
+            "mass": rd.quantity("vehicle", "mass", Kind.MASS, positive=True),
+            "wheel_inertia": rd.quantity("vehicle", "wheel_inertia", Kind.INERTIA, positive=True),
+            "drag_area": rd.quantity("vehicle", "drag_area", Kind.AREA, 0.0, nonneg=True),
+            "air_density": rd.quantity("vehicle", "air_density", Kind.DENSITY, 1.2, positive=True),
+            "grade": rd.quantity("vehicle", "grade", Kind.DIMENSIONLESS, 0.0),
+        }
         nf = data["vehicle"].get("normal_force", "auto")
-        if isinstance(nf, str) and nf.strip().lower() == "auto":
-            inputs["N"] = Profile.constant(vehicle.default_normal_force)
-        else:
-            inputs["N"] = rd.profile("vehicle", "normal_force", Kind.FORCE)  # type: ignore[assignment]
+        if not (isinstance(nf, str) and nf.strip().lower() == "auto"):
+            normal = rd.profile("vehicle", "normal_force", Kind.FORCE)
         speed = rd.quantity("initial", "speed", Kind.VELOCITY, 0.0)
         ws = initial_sec.get("wheel_speed", "auto")
-        if isinstance(ws, str) and ws.strip().lower() == "auto":
-            omega = None
-        else:
+        if not (isinstance(ws, str) and ws.strip().lower() == "auto"):
             omega = rd.quantity("initial", "wheel_speed", Kind.ANGULAR_VELOCITY)
-        initial = InitialState(speed=speed, wheel_speed=omega)
         torque = rd.profile("input", "torque", Kind.TORQUE)
         inputs["T"] = torque if torque is not None else Profile.constant(0.0)
 
@@ -305,7 +304,22 @@ def parse_scenario(data: Mapping[str, Any], file: str = "<scenario>") -> Scenari
     if measurement and ctype == "none":
         notes.append(f"{file}: [measurement] is ignored: there is no controller to read the sensors")
     expect = rd.section("expect")
+    parse_expectations(expect, file)  # its bounds and their units (checked again by dispatch.validate)
     optimal_control = rd.section("optimal_control")
+
+    # the model: every value is read and converted, the engine's modules (CasADi) load now ---------
+    from tiremodel.hybrid import InitialState
+
+    vehicle: VehicleParameters | None = None
+    if vehicle_values:
+        from tiremodel.plants import VehicleParameters
+
+        try:
+            vehicle = VehicleParameters(**vehicle_values)
+        except ParameterError as exc:
+            raise rd.fail(f"vehicle.{exc.name}", f"{spell(exc.value)}: {exc.rule}") from None
+        inputs = {"N": normal if normal is not None else Profile.constant(vehicle.default_normal_force), **inputs}
+    initial = InitialState(speed=speed, wheel_speed=omega)
 
     scn = Scenario(
         file=file, name=name, tire=tire, vehicle=vehicle, initial=initial, inputs=inputs,

@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import csv
 import json
+import os
 import re
 import subprocess
 import sys
@@ -242,6 +243,43 @@ def _bad(**sections) -> dict[str, Any]:
     return scenario(**sections)
 
 
+def _signal_friction(**inputs: Any) -> dict[str, Any]:
+    return _bad(tire={"friction_model": "Physical signal friction coefficients", "static_friction_coefficient": None,
+                      "kinetic_friction_coefficient": None}, input=inputs)
+
+
+WRONG_UNITS: list[tuple[str, Any, list[str]]] = [
+    ("radius-in-s", _bad(tire={"tire_radius": "0.3 s"}), ["tire.tire_radius", "(a time), expected a length"]),
+    ("traction-threshold-in-n", _bad(tire={"v_traction_threshold": "0.01 N"}),
+     ["tire.v_traction_threshold", "(a force), expected a velocity"]),
+    ("mass-in-m", _bad(vehicle={"mass": "400 m"}), ["vehicle.mass", "(a length), expected a mass"]),
+    ("normal-force-in-kg", _bad(vehicle={"normal_force": "4000 kg"}),
+     ["vehicle.normal_force", "(a mass), expected a force"]),
+    ("drag-area-in-m", _bad(vehicle={"drag_area": "0.6 m"}), ["vehicle.drag_area", "(a length), expected an area"]),
+    ("grade-in-deg", _bad(vehicle={"grade": "5 deg"}), ["vehicle.grade", "(an angle), expected a dimensionless"]),
+    ("speed-in-kg", _bad(initial={"speed": "20 kg"}), ["initial.speed", "'20 kg'", "(a mass), expected a velocity"]),
+    ("wheel-speed-in-m-per-s", _bad(initial={"wheel_speed": "30 m/s"}),
+     ["initial.wheel_speed", "(a velocity), expected an angular velocity"]),
+    ("wheel-speed-in-hz", _bad(initial={"wheel_speed": "5 Hz"}), ["initial.wheel_speed", "a frequency"]),
+    ("torque-in-m", _bad(input={"torque": "200 m"}), ["input.torque", "(a length), expected a torque"]),
+    ("torque-profile-t-in-kg", _bad(input={"torque": {"t": "[0, 1] kg", "value": [0, 1]}}),
+     ["input.torque.t", "(a mass), expected a time"]),
+    ("torque-profile-element-in-psi", _bad(input={"torque": {"t": [0, 1], "value": ["0 N*m", "1 psi"]}}),
+     ["input.torque.value", "element 1", "(a pressure), expected a torque"]),
+    ("mu-static-in-n", _signal_friction(mu_static="0.9 N", mu_kinetic=0.7),
+     ["input.mu_static", "(a force), expected a dimensionless"]),
+    ("stop-time-in-m", _bad(simulation={"stop_time": "0.2 m"}), ["simulation.stop_time", "(a length), expected a time"]),
+    ("output-step-in-hz", _bad(simulation={"output_step": "100 Hz"}),
+     ["simulation.output_step", "(a frequency), expected a time"]),
+    ("rig-speed-in-rpm", dict(_table_error_rig(), rig={"speed": "3000 rpm", "wheel_speed": 33, "normal_force": 4000}),
+     ["rig.speed", "(an angular velocity), expected a velocity"]),
+    ("expect-distance-in-kg", dict(scenario(), expect={"max_stopping_distance": "40 kg"}),
+     ["expect.max_stopping_distance", "(a mass), expected a length"]),
+]
+"""Wrong units in the sections the scenario layer reads itself: reported before NumPy, CasADi (and, for a unit
+seen before, pint) are loaded."""
+
+
 BAD_INPUTS: list[tuple[str, Any, list[str]]] = [
     ("missing-file", None, ["no such file"]),
     ("toml-syntax", "[tire\ntire_radius = 0.3\n", ["TOML", "line 1"]),
@@ -297,6 +335,16 @@ BAD_INPUTS: list[tuple[str, Any, list[str]]] = [
     ("speed-1e300", _bad(initial={"speed": 1e300}), ["initial.speed", "plausible"]),
     ("wheel-inertia-1e-300", _bad(vehicle={"wheel_inertia": 1e-300}), ["vehicle.wheel_inertia", "plausible"]),
     ("not-utf8", 'name = "caf\xe9"\n'.encode("latin-1"), ["not UTF-8"]),
+    # issue 10: a wrong unit, of any kind and anywhere, names its key and the unit
+    *WRONG_UNITS,
+    ("speed-unknown-unit", _bad(initial={"speed": "20 kmh"}), ["initial.speed", 'unknown unit "kmh"']),
+    ("radius-offset-unit", _bad(tire={"tire_radius": "20 degC"}), ["tire.tire_radius", "degC", "expected a length"]),
+    ("pi-sample-time-in-kg", _bad(controller={"type": "pi", "sample_time": "10 kg"}),
+     ["controller.sample_time", "(a mass), expected a time"]),
+    ("measurement-noise-in-kg", _bad(controller={"type": "mpc"}, measurement={"wheel_speed_noise": "3 kg"}),
+     ["measurement.wheel_speed_noise", "(a mass), expected an angular velocity"]),
+    ("optimal-control-torque-in-m", _bad(optimal_control={"max_brake_torque": "5 m"}),
+     ["optimal_control.max_brake_torque", "(a length), expected a torque"]),
 ]
 
 
@@ -608,6 +656,48 @@ def test_module_entry_point_bad_input_one_line_no_traceback(tmp_path):
     assert lines[0].startswith("error: bad.toml: tire.tire_radius")
     assert "Traceback" not in proc.stderr
     assert proc.stdout == ""
+
+
+_PROBE = """import sys
+from scenarios.cli import main
+code = main(["simulate", sys.argv[1], "--out", sys.argv[2]])
+print(code, *sorted(name for name in ("pint", "numpy", "casadi", "mpc") if name in sys.modules))
+"""
+
+
+def _probe(path: Path, cache: Path) -> subprocess.CompletedProcess[str]:
+    """Run ``tiremodel simulate`` on ``path`` in a fresh process with its own cache; it prints its exit code and
+    which of pint, NumPy, CasADi and mpc it loaded."""
+    env = dict(os.environ, XDG_CACHE_HOME=str(cache))
+    return subprocess.run([sys.executable, "-c", _PROBE, str(path), str(path.with_suffix(".csv"))], env=env,
+                          capture_output=True, text=True, cwd=path.parent)
+
+
+@pytest.fixture(scope="module")
+def wrong_unit_files(tmp_path_factory) -> tuple[dict[str, Path], Path, dict[str, subprocess.CompletedProcess[str]]]:
+    """The WRONG_UNITS cases as files, each run once in a fresh cache (so pint has seen their units)."""
+    folder, cache = tmp_path_factory.mktemp("wrong_units"), tmp_path_factory.mktemp("cache")
+    files = {case: write(folder, f"{case}.toml", data) for case, data, _ in WRONG_UNITS}
+    return files, cache, {case: _probe(path, cache) for case, path in files.items()}
+
+
+@pytest.mark.parametrize("case", [case for case, _, _ in WRONG_UNITS])
+def test_a_wrong_unit_seen_before_loads_neither_pint_numpy_nor_casadi(wrong_unit_files, case):
+    files, cache, first_runs = wrong_unit_files
+    first, again = first_runs[case], _probe(files[case], cache)
+    assert first.stdout.split()[0] == "2" and first.stderr.startswith("error: ")
+    assert again.stdout.split() == ["2"], again.stdout  # nothing loaded but the scenario layer and the memo
+    assert again.stderr == first.stderr and len(again.stderr.splitlines()) == 1
+
+
+def test_the_first_wrong_unit_asks_pint_and_the_memo_remembers(tmp_path):
+    path = write(tmp_path, "bad.toml", scenario(initial={"speed": "20 kg"}))
+    first, again = _probe(path, tmp_path / "cache"), _probe(path, tmp_path / "cache")
+    assert first.stdout.split() == ["2", "numpy", "pint"]  # pint (which loads NumPy), not CasADi nor mpc
+    assert again.stdout.split() == ["2"]
+    assert first.stderr == again.stderr == f"error: {path}: initial.speed: '20 kg' has unit \"kg\" (a mass), " \
+                                            "expected a velocity such as \"m/s\"\n"
+    assert any((tmp_path / "cache" / "tiremodel").glob("pint-*.verdicts"))
 
 
 def test_module_entry_point_debug_shows_the_traceback(tmp_path):

@@ -6,16 +6,21 @@ and feeds the profile as ``value + slope * (t - t_start)``, which is exact for
 both interpolations. Over distance, the profile enters the equations
 symbolically as a function of the distance state ``x``, and each step of a
 ``previous`` profile is a zero-crossing event.
+
+NumPy and CasADi are imported by the methods that compute with them, so that
+reading and checking a scenario's profiles loads neither (a bad input is
+reported before they load).
 """
 
 from __future__ import annotations
 
 import enum
+import math
 from dataclasses import dataclass
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
-import casadi as ca
-import numpy as np
+if TYPE_CHECKING:
+    import casadi as ca
 
 __all__ = ["Basis", "ProfileInterpolation", "Profile"]
 
@@ -68,7 +73,7 @@ class Profile:
             raise ValueError("a profile needs as many values as breakpoints, at least one")
         if any(b2 < b1 for b1, b2 in zip(self.breakpoints, self.breakpoints[1:])):
             raise ValueError("profile breakpoints must be non-decreasing")
-        if not all(np.isfinite(self.breakpoints)) or not all(np.isfinite(self.values)):
+        if not all(map(math.isfinite, self.breakpoints)) or not all(map(math.isfinite, self.values)):
             raise ValueError("profile breakpoints and values must be finite")
 
     @classmethod
@@ -83,6 +88,8 @@ class Profile:
 
     def value(self, s: Any) -> Any:
         """Numeric value at time or distance ``s`` (array-like)."""
+        import numpy as np
+
         s = np.asarray(s, dtype=float)
         bp, val = np.asarray(self.breakpoints), np.asarray(self.values)
         if self.interpolation is ProfileInterpolation.LINEAR:
@@ -101,6 +108,8 @@ class Profile:
             d(value)/ds on that piece [unit per s or per m]; 0 for held profiles
             and outside the breakpoints.
         """
+        import numpy as np
+
         bp, val = self.breakpoints, self.values
         k = int(np.searchsorted(bp, s, side="right")) - 1
         if k < 0:
@@ -137,6 +146,8 @@ class Profile:
 
     def symbolic(self, s: ca.SX) -> ca.SX:
         """The profile as a CasADi expression of ``s`` (used for profiles over distance)."""
+        import casadi as ca
+
         bp, val = self.breakpoints, self.values
         if self.is_constant:
             return ca.SX(val[0])

@@ -13,14 +13,16 @@ from __future__ import annotations
 
 from collections.abc import Mapping
 from dataclasses import dataclass, field
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from .errors import ParameterError, ScenarioError, suggest
-from .hybrid import InitialState
-from .parameters import TireParameters
-from .plants import VehicleParameters
 from .profiles import Basis, Profile
 from .units import Kind, to_si
+
+if TYPE_CHECKING:  # the engine's modules load CasADi: a scenario is read and checked without them
+    from .hybrid import InitialState
+    from .parameters import TireParameters
+    from .plants import VehicleParameters
 
 __all__ = ["Scenario", "read_section", "suggest"]
 
