@@ -340,7 +340,11 @@ def test_a_unit_seen_before_is_converted_without_pint(cache_home: Path, monkeypa
     assert to_si("3 ft", Kind.LENGTH, "x") == ureg.Quantity(3.0, "ft").to("m").magnitude
     with pytest.raises(ParameterError, match=r'has unit "ft" \(a length\), expected a mass such as "kg"'):
         to_si("3 ft", Kind.MASS, "x")
-    assert to_si("2 furlong", Kind.LENGTH, "x") == ureg.Quantity(2.0, "furlong").to("m").magnitude  # the seed
+    # the seed: what pint defines, prefixed symbols of the kinds' units, the kinds' own units
+    for text, kind in (("2 furlong", Kind.LENGTH), ("2 kN", Kind.FORCE), ("2 MPa", Kind.PRESSURE),
+                       ("2 ms", Kind.TIME), ("2 kg*m^2", Kind.INERTIA)):
+        magnitude, unit = text.split()
+        assert to_si(text, kind, "x") == float(ureg.Quantity(1.0, unit).to(kind.si_unit).magnitude) * 2.0
 
 
 def _rewrite(path: Path, change: Callable[[dict, dict], None], *, checksum: bool = True) -> None:

@@ -199,15 +199,14 @@ class _Rejected(Exception):
 
 
 @functools.lru_cache(maxsize=1)
-def _kind_shapes() -> dict[Kind, tuple[Any, float] | None]:
-    """The shape (:func:`_shape`) of every kind, computed once."""
-    return {kind: kind.shape for kind in Kind}
+def _kind_shapes() -> dict[Kind, tuple[pint.Unit, tuple[Any, float] | None]]:
+    """The SI unit of every kind, as a pint unit, and its shape (:func:`_shape`), computed once."""
+    return {kind: (kind.unit, kind.shape) for kind in Kind}
 
 
-def _describe(unit: pint.Unit) -> str:
-    """Words for the kind of ``unit`` (``"a pressure"``), for an error message."""
-    shape = _shape(unit)
-    for kind, kind_shape in _kind_shapes().items():
+def _describe(unit: pint.Unit, shape: tuple[Any, float] | None) -> str:
+    """Words for the kind of ``unit`` (``"a pressure"``), of shape ``shape``, for an error message."""
+    for kind, (_, kind_shape) in _kind_shapes().items():
         if kind_shape == shape:
             return kind.noun
     return _other_nouns().get(shape, f"dimension {unit.dimensionality}") if shape else "an unusable unit"
@@ -268,16 +267,16 @@ def _pint_verdict(unit_text: str) -> _Verdict:
         return _Verdict(None)
     shape = _shape(unit)
     factors = []
-    for kind, kind_shape in _kind_shapes().items():
+    for kind, (si_unit, kind_shape) in _kind_shapes().items():
         if shape is None or shape != kind_shape:
             continue
         try:
-            factor = float(registry.Quantity(1.0, unit).to(kind.unit).magnitude)
+            factor = float(registry.Quantity(1.0, unit).to(si_unit).magnitude)
         except Exception:  # offset units, overflowing powers
             continue
         if math.isfinite(factor):
             factors.append((kind.name, factor))
-    return _Verdict(_describe(unit), tuple(factors))
+    return _Verdict(_describe(unit, shape), tuple(factors))
 
 
 _MEMO_FORMAT = 1
@@ -368,9 +367,25 @@ def _memo() -> dict[str, _Verdict]:
 
 
 def _seed() -> dict[str, _Verdict]:
-    """pint's verdicts on every unit it defines, alone (names, symbols, aliases): written with the first memo of a
-    pint, so that a bare unit (``"20 furlong"``) needs no pint even the first time it is written."""
-    return {name: _pint_verdict(name) for name in _registry()._units}
+    """pint's verdicts on what a user most likely writes, computed with the first memo of a pint (60 ms, once).
+
+    Every unit pint defines, alone (names, symbols, aliases: ``"furlong"``,
+    ``"psi"``); every prefix of pint's on the symbols of the units of the kinds
+    (``"kg"``, ``"mm"``, ``"kN"``, ``"MPa"``, ``"ms"``); and the kinds' own
+    units and examples (``"N*m"``, ``"kg*m^2"``). All of them pint's own
+    names, none written here.
+    """
+    registry = _registry()
+    texts = dict.fromkeys(registry._units)
+    symbols = set()
+    for kind in Kind:
+        texts.update(dict.fromkeys((kind.si_unit, kind.example)))
+        for name in registry.parse_units(kind.si_unit)._units:
+            for _, unit, _ in registry.parse_unit_name(name):
+                symbols.add(registry.get_symbol(unit))
+    prefixes = {text for prefix in registry._prefixes.values() for text in (prefix.symbol, *prefix.aliases) if text}
+    texts.update(dict.fromkeys(sorted(prefix + symbol for prefix in prefixes for symbol in symbols)))
+    return {text: _pint_verdict(text) for text in texts}
 
 
 def _verdict(unit_text: str) -> _Verdict:
