@@ -4,28 +4,48 @@ Target (issue 10): ``tiremodel --help`` and a bad-input error in under 0.5 s. Ea
 times as a fresh process (the console script of this environment); the table gives the median and the best
 wall time, beside the interpreter's own start (``python -c pass``), the floor no command can go below.
 
-Usage: ``python benchmarks/cli_startup.py [--repeats 7]``
+The processes get a private cache directory (``XDG_CACHE_HOME``), warmed by one run first as any use of the
+toolkit warms it: pint's definitions cache and the memo of pint's verdicts on unit expressions
+(``tiremodel/units.py``). Three rows measure the memo itself: a unit the memo has (the usual case: any unit
+converted before on this machine, or one pint defines, alone or with a prefix), a unit it has never seen (each
+run another one, so pint is imported and asked), and a new machine (each run an empty cache: pint's definitions
+parsed, the memo seeded).
+
+``--busy N`` keeps N other processes spinning on the CPU during the measurement (a loaded machine).
+
+Usage: ``python benchmarks/cli_startup.py [--repeats 7] [--busy 0]``
 """
 
 from __future__ import annotations
 
 import argparse
+import os
 import shutil
 import statistics
 import subprocess
 import sys
 import tempfile
 import time
+from collections.abc import Callable
 from pathlib import Path
 
 TARGET_S = 0.5
 
+QUARTER_CAR = ('[tire]\ntire_radius = "0.3 m"\n[vehicle]\nmass = "400 kg"\nwheel_inertia = "1.2 kg*m^2"\n'
+               '[initial]\nspeed = "{speed}"\n[input]\ntorque = "{torque}"\n[simulation]\nstop_time = "{stop}"\n'
+               '{extra}')
 
-def _time(cmd: list[str], repeats: int) -> tuple[float, float, int]:
+
+def _quarter_car(speed: str = "10 m/s", torque: str = "200 N*m", stop: str = "1 s", extra: str = "") -> str:
+    return QUARTER_CAR.format(speed=speed, torque=torque, stop=stop, extra=extra)
+
+
+def _time(cmd: Callable[[int], list[str]], repeats: int, env: dict[str, str]) -> tuple[float, float, int]:
     times, code = [], 0
-    for _ in range(repeats):
+    for i in range(repeats):
+        argv = cmd(i)
         start = time.perf_counter()
-        code = subprocess.run(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL).returncode
+        code = subprocess.run(argv, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, env=env).returncode
         times.append(time.perf_counter() - start)
     return statistics.median(times), min(times), code
 
@@ -33,42 +53,90 @@ def _time(cmd: list[str], repeats: int) -> tuple[float, float, int]:
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--repeats", type=int, default=7)
+    ap.add_argument("--busy", type=int, default=0, help="processes kept spinning on the CPU meanwhile")
     args = ap.parse_args()
     exe = shutil.which("tiremodel") or sys.exit("the tiremodel console script is not installed (pip install -e .)")
-    with tempfile.TemporaryDirectory() as tmp:
-        d = Path(tmp)
-        (d / "syntax.toml").write_text("name = 'x'\n[tire\n")
-        (d / "section.toml").write_text("name = 'x'\n[vehicel]\nmass = 1\n")
-        (d / "key.toml").write_text("[tire]\ntire_radius = '0.3 m'\n[vehicle]\nmass = '400 kg'\nwheel_inertia = 1.2\n"
-                                    "[simulation]\nstop_time = 1\n[initial]\nsped = 1\n")
-        (d / "tire.toml").write_text("[tire]\ntire_radiu = '0.3 m'\n[vehicle]\nmass = '400 kg'\nwheel_inertia = 1.2\n"
-                                     "[simulation]\nstop_time = 1\n")
-        (d / "unit.toml").write_text("[tire]\ntire_radius = '0.3 kg'\n[vehicle]\nmass = '400 kg'\n"
-                                     "wheel_inertia = 1.2\n[simulation]\nstop_time = 1\n")
-        cases = [
-            ("python -c pass (the floor)", [sys.executable, "-c", "pass"], 0),
-            ("tiremodel --help", [exe, "--help"], 0),
-            ("tiremodel --version", [exe, "--version"], 0),
-            ("simulate: no such file", [exe, "simulate", str(d / "none.toml"), "--out", str(d / "r.csv")], 2),
-            ("simulate: TOML syntax error", [exe, "simulate", str(d / "syntax.toml"), "--out", str(d / "r.csv")], 2),
-            ("simulate: unknown section", [exe, "simulate", str(d / "section.toml"), "--out", str(d / "r.csv")], 2),
-            ("simulate: --out over the input", [exe, "simulate", str(d / "key.toml"), "--out", str(d / "key.toml")], 2),
-            ("simulate: unknown key in [initial]", [exe, "simulate", str(d / "key.toml"), "--out", str(d / "r.csv")], 2),
-            ("simulate: unknown tire parameter (loads CasADi)", [exe, "simulate", str(d / "tire.toml"), "--out",
-                                                               str(d / "r.csv")], 2),
-            ("simulate: wrong unit (loads pint, CasADi)", [exe, "simulate", str(d / "unit.toml"), "--out",
-                                                           str(d / "r.csv")], 2),
-        ]
-        floor = None
-        print(f"{args.repeats} runs each; wall clock of a fresh process\n")
-        print("| command | exit | median s | best s | median / python -c pass | under 0.5 s |")
-        print("|---|---:|---:|---:|---:|---|")
-        for label, cmd, want in cases:
-            med, best, code = _time(cmd, args.repeats)
-            floor = floor or med
-            ok = "yes" if med < TARGET_S else "NO"
-            mark = "" if code == want else f" (expected {want})"
-            print(f"| {label} | {code}{mark} | {med:.3f} | {best:.3f} | {med / floor:.1f} | {ok} |")
+    spinners = [subprocess.Popen([sys.executable, "-c", "while True: pass"]) for _ in range(args.busy)]
+    try:
+        with tempfile.TemporaryDirectory() as tmp:
+            _measure(exe, Path(tmp), args.repeats)
+    finally:
+        for proc in spinners:
+            proc.kill()
+            proc.wait()
+
+
+def _measure(exe: str, d: Path, repeats: int) -> None:
+    cache = d / "cache"
+    env = dict(os.environ, XDG_CACHE_HOME=str(cache))
+    out = str(d / "r.csv")
+    files = {
+        "syntax": "name = 'x'\n[tire\n",
+        "section": "name = 'x'\n[vehicel]\nmass = 1\n",
+        "key": _quarter_car().replace("speed =", "sped ="),
+        "tire": _quarter_car().replace("tire_radius", "tire_radiu"),
+        "radius_kg": _quarter_car().replace('"0.3 m"', '"0.3 kg"'),
+        "speed_kg": _quarter_car(speed="20 kg"),
+        "torque_m": _quarter_car(torque="200 m"),
+        "stop_m": _quarter_car(stop="1 m"),
+        "expect_s": _quarter_car(extra='[expect]\nmax_stopping_distance = "3 s"\n'),
+        "pi_kg": _quarter_car(extra='[controller]\ntype = "pi"\nsample_time = "10 kg"\n'),
+    }
+    for name, text in files.items():
+        (d / f"{name}.toml").write_text(text)
+
+    def simulate(name: str) -> Callable[[int], list[str]]:
+        return lambda i: [exe, "simulate", str(d / f"{name}.toml"), "--out", out]
+
+    def new_unit(i: int) -> list[str]:  # a unit expression no run has written before
+        path = d / f"new_{i}.toml"
+        path.write_text(_quarter_car(speed=f"20 kg*m**{os.getpid() % 1000 + 2}/s**{time.time_ns() % 10**6 + 2}"))
+        return [exe, "simulate", str(path), "--out", out]
+
+    def new_machine(i: int) -> list[str]:  # an empty cache: pint's definitions parsed, the memo seeded
+        shutil.rmtree(d / "fresh", ignore_errors=True)
+        return ["env", f"XDG_CACHE_HOME={d / 'fresh'}", exe, "simulate", str(d / "speed_kg.toml"), "--out", out]
+
+    cases: list[tuple[str, Callable[[int], list[str]], int]] = [
+        ("python -c pass (the floor)", lambda i: [sys.executable, "-c", "pass"], 0),
+        ("tiremodel --help", lambda i: [exe, "--help"], 0),
+        ("tiremodel --version", lambda i: [exe, "--version"], 0),
+        ("simulate: no such file", simulate("none"), 2),
+        ("simulate: TOML syntax error", simulate("syntax"), 2),
+        ("simulate: unknown section", simulate("section"), 2),
+        ("simulate: --out over the input", lambda i: [exe, "simulate", str(d / "key.toml"), "--out",
+                                                      str(d / "key.toml")], 2),
+        ("simulate: unknown key in [initial]", simulate("key"), 2),
+        ("simulate: unknown tire parameter", simulate("tire"), 2),
+        ("wrong unit: tire_radius = \"0.3 kg\"", simulate("radius_kg"), 2),
+        ("wrong unit: [initial] speed = \"20 kg\"", simulate("speed_kg"), 2),
+        ("wrong unit: [input] torque = \"200 m\"", simulate("torque_m"), 2),
+        ("wrong unit: [simulation] stop_time = \"1 m\"", simulate("stop_m"), 2),
+        ("wrong unit: [expect] max_stopping_distance = \"3 s\"", simulate("expect_s"), 2),
+        ("wrong unit never seen before (pint imported)", new_unit, 2),
+        ("wrong unit on a new machine (empty cache)", new_machine, 2),
+        ("wrong unit: [controller] sample_time = \"10 kg\" (loads mpc)", simulate("pi_kg"), 2),
+    ]
+    for name in files:  # the warm-up: pint's definitions cache and the memo, as earlier use leaves them
+        subprocess.run([exe, "simulate", str(d / f"{name}.toml"), "--out", out], env=env, capture_output=True)
+    floor = None
+    print(f"{repeats} runs each; wall clock of a fresh process; load average before: {_load()}\n")
+    print("| command | exit | median s | best s | median / python -c pass | under 0.5 s |")
+    print("|---|---:|---:|---:|---:|---|")
+    for label, cmd, want in cases:
+        med, best, code = _time(cmd, repeats, env)
+        floor = floor or med
+        ok = "yes" if med < TARGET_S else "NO"
+        mark = "" if code == want else f" (expected {want})"
+        print(f"| {label} | {code}{mark} | {med:.3f} | {best:.3f} | {med / floor:.1f} | {ok} |", flush=True)
+    print(f"\nload average after: {_load()}")
+
+
+def _load() -> str:
+    try:
+        return " ".join(Path("/proc/loadavg").read_text().split()[:3])
+    except OSError:
+        return "unknown"
 
 
 if __name__ == "__main__":
