@@ -462,10 +462,18 @@ def _parser() -> argparse.ArgumentParser:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    """Entry point of the ``tiremodel`` console script; returns the exit code."""
+    """Entry point of the ``tiremodel`` console script; returns the exit code.
+
+    Called without ``argv`` (the console script, ``python -m``), the process is the command line's own: pint is
+    then imported without its support for dask arrays (:data:`tiremodel.units.PINT_WITH_DASK`, 0.09 s).
+    """
     ap = _parser()
     args = ap.parse_args(argv)
     debug = getattr(args, "debug", False)
+    if argv is None:
+        import tiremodel.units
+
+        tiremodel.units.PINT_WITH_DASK = False
     try:
         return int(args.func(args))
     except CommandError as exc:

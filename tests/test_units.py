@@ -424,3 +424,34 @@ def test_a_full_memo_forgets_unknown_units_first(cache_home: Path, monkeypatch: 
             pass
     _forget_memo()
     assert list(units._memo()) == ["m", "s", "kg"]
+
+
+_DASK_PROBE = """import sys
+from scenarios.cli import main
+if sys.argv[1] == "command line":
+    sys.argv = ["tiremodel", "simulate", sys.argv[2], "--out", sys.argv[3]]
+    code = main()
+else:
+    import tiremodel.units
+    code = tiremodel.units.ureg and 0
+import dask.base
+import pint.compat
+print(code, pint.compat.HAS_DASK, dask.base.__name__)
+"""
+
+
+@pytest.mark.parametrize(("process", "expected"), [("command line", "2 False dask.base"),
+                                                    ("library", "0 True dask.base")])
+def test_pint_keeps_its_dask_support_except_in_the_command_line_s_process(tmp_path: Path, process: str,
+                                                                          expected: str) -> None:
+    import os
+    import subprocess
+    import sys
+
+    bad = tmp_path / "bad.toml"
+    bad.write_text('[tire]\ntire_radius = "0.3 kg"\n[vehicle]\nmass = 400\nwheel_inertia = 1.2\n'
+                   '[simulation]\nstop_time = 1\n')
+    proc = subprocess.run([sys.executable, "-c", _DASK_PROBE, process, str(bad), str(tmp_path / "r.csv")],
+                          env=dict(os.environ, XDG_CACHE_HOME=str(tmp_path / "cache")), capture_output=True,
+                          text=True, cwd=tmp_path)
+    assert proc.stdout.split() == expected.split(), proc.stderr

@@ -64,13 +64,35 @@ if TYPE_CHECKING:
 __all__ = ["ureg", "Kind", "to_si", "vector_to_si"]  # noqa: F822 - ureg is the module's __getattr__
 
 
+PINT_WITH_DASK = True
+"""Whether pint, when this module imports it, keeps its optional support for dask arrays of quantities.
+
+pint 0.25 imports ``dask.base`` as it is imported, whenever dask is installed
+(0.09 s at idle, a third of pint's import; its main branch defers it,
+hgrecco/pint#2265). The command line, whose process makes no dask arrays of
+quantities, sets this False before its first conversion, and pint is then
+imported as if dask were absent; dask itself imports normally afterwards. A
+library user's process keeps pint as pint is.
+"""
+
+
+def _import_pint() -> Any:
+    if PINT_WITH_DASK or "pint" in sys.modules or "dask" in sys.modules:
+        import pint
+    else:
+        sys.modules["dask"] = None  # type: ignore[assignment]  # importlib's "not installed"
+        try:
+            import pint
+        finally:
+            del sys.modules["dask"]
+    return pint
+
+
 @functools.lru_cache(maxsize=1)
 def _registry() -> pint.UnitRegistry:
     """The toolkit's one unit registry, built on first use: pint is loaded only when a value carries a unit
     (a bare number is SI already), so checks that need no unit answer before it loads."""
-    import pint
-
-    registry: pint.UnitRegistry = _cached_registry(pint)
+    registry: pint.UnitRegistry = _cached_registry(_import_pint())
     # The reference page lists inertia in lbm*in^2 and lbm*ft^2; pint spells the
     # avoirdupois pound "lb".
     registry.define("@alias pound = lbm")
