@@ -19,7 +19,6 @@ import json
 import os
 import re
 import sys
-import traceback
 from collections.abc import Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, NoReturn
@@ -486,6 +485,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         from tiremodel.errors import RunInterrupted, SolverError, TireModelError
 
         if debug:
+            import traceback
+
             traceback.print_exc()
         if isinstance(err, RunInterrupted):  # Ctrl-C inside a run: the rows so far are written (see simulate)
             print(f"error: {err}", file=sys.stderr)

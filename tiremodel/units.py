@@ -48,9 +48,7 @@ import math
 import numbers
 import os
 import re
-import shutil
 import sys
-import tempfile
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -112,6 +110,9 @@ def _cached_registry(pint: Any) -> pint.UnitRegistry:
     processes that start together (a sweep's workers) only ever read a whole
     one. Without a usable cache directory the definitions are parsed as usual.
     """
+    import shutil
+    import tempfile
+
     base = _cache_base()
     cache = base / f"pint-{pint.__version__}"
     try:
@@ -371,6 +372,8 @@ def _write_memo(path: Path, fingerprint: str, memo: Mapping[str, _Verdict]) -> N
     body = json.dumps({text: verdict.to_json() for text, verdict in kept.items()}, separators=(",", ":")).encode()
     header = json.dumps({"format": _MEMO_FORMAT, "fingerprint": fingerprint,
                          "sha256": hashlib.sha256(body).hexdigest()}).encode()
+    import tempfile
+
     fd, tmp = tempfile.mkstemp(prefix=path.name + ".", dir=path.parent)
     try:
         with os.fdopen(fd, "wb") as file:
