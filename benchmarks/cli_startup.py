@@ -12,8 +12,11 @@ run another one, so pint is imported and asked), and a new machine (each run an 
 parsed, the memo seeded).
 
 ``--busy N`` keeps N other processes spinning on the CPU during the measurement (a loaded machine).
+``--against DIR`` runs every command also with another checkout's ``tiremodel/`` and ``scenarios/`` first on
+the path (``git archive REV tiremodel scenarios mpc | tar -x -C DIR``), alternating run by run, and gives the
+ratio: on a shared machine only runs interleaved like this compare.
 
-Usage: ``python benchmarks/cli_startup.py [--repeats 7] [--busy 0]``
+Usage: ``python benchmarks/cli_startup.py [--repeats 7] [--busy 0] [--against DIR]``
 """
 
 from __future__ import annotations
@@ -40,35 +43,42 @@ def _quarter_car(speed: str = "10 m/s", torque: str = "200 N*m", stop: str = "1 
     return QUARTER_CAR.format(speed=speed, torque=torque, stop=stop, extra=extra)
 
 
-def _time(cmd: Callable[[int], list[str]], repeats: int, env: dict[str, str]) -> tuple[float, float, int]:
-    times, code = [], 0
+def _time(cmd: Callable[[int], list[str]], repeats: int, envs: list[dict[str, str]]) -> list[tuple[float, float, int]]:
+    """Median and best wall time and the exit code of ``cmd`` under each environment, run alternately."""
+    times: list[list[float]] = [[] for _ in envs]
+    codes = [0] * len(envs)
     for i in range(repeats):
-        argv = cmd(i)
-        start = time.perf_counter()
-        code = subprocess.run(argv, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, env=env).returncode
-        times.append(time.perf_counter() - start)
-    return statistics.median(times), min(times), code
+        for k, env in enumerate(envs):
+            argv = cmd(i * len(envs) + k)
+            start = time.perf_counter()
+            codes[k] = subprocess.run(argv, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, env=env).returncode
+            times[k].append(time.perf_counter() - start)
+    return [(statistics.median(t), min(t), code) for t, code in zip(times, codes)]
 
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--repeats", type=int, default=7)
     ap.add_argument("--busy", type=int, default=0, help="processes kept spinning on the CPU meanwhile")
+    ap.add_argument("--against", type=Path, help="another checkout's tiremodel/ and scenarios/, run alternately")
     args = ap.parse_args()
     exe = shutil.which("tiremodel") or sys.exit("the tiremodel console script is not installed (pip install -e .)")
     spinners = [subprocess.Popen([sys.executable, "-c", "while True: pass"]) for _ in range(args.busy)]
     try:
         with tempfile.TemporaryDirectory() as tmp:
-            _measure(exe, Path(tmp), args.repeats)
+            _measure(exe, Path(tmp), args.repeats, args.against)
     finally:
         for proc in spinners:
             proc.kill()
             proc.wait()
 
 
-def _measure(exe: str, d: Path, repeats: int) -> None:
+def _measure(exe: str, d: Path, repeats: int, against: Path | None) -> None:
     cache = d / "cache"
     env = dict(os.environ, XDG_CACHE_HOME=str(cache))
+    envs = [env]
+    if against is not None:
+        envs.append(dict(env, PYTHONPATH=os.pathsep.join([str(against.resolve()), env.get("PYTHONPATH", "")])))
     out = str(d / "r.csv")
     files = {
         "syntax": "name = 'x'\n[tire\n",
@@ -118,17 +128,22 @@ def _measure(exe: str, d: Path, repeats: int) -> None:
         ("wrong unit: [controller] sample_time = \"10 kg\" (loads mpc)", simulate("pi_kg"), 2),
     ]
     for name in files:  # the warm-up: pint's definitions cache and the memo, as earlier use leaves them
-        subprocess.run([exe, "simulate", str(d / f"{name}.toml"), "--out", out], env=env, capture_output=True)
+        for e in envs:
+            subprocess.run([exe, "simulate", str(d / f"{name}.toml"), "--out", out], env=e, capture_output=True)
     floor = None
     print(f"{repeats} runs each; wall clock of a fresh process; load average before: {_load()}\n")
-    print("| command | exit | median s | best s | median / python -c pass | under 0.5 s |")
-    print("|---|---:|---:|---:|---:|---|")
+    versus = f" | {against.name}: median s | this / {against.name}" if against is not None else ""
+    print(f"| command | exit | median s | best s | median / python -c pass | under 0.5 s{versus} |")
+    print("|---|---:|---:|---:|---:|---|" + ("---:|---:|" if against is not None else ""))
     for label, cmd, want in cases:
-        med, best, code = _time(cmd, repeats, env)
+        (med, best, code), *other = _time(cmd, repeats, envs)
         floor = floor or med
         ok = "yes" if med < TARGET_S else "NO"
         mark = "" if code == want else f" (expected {want})"
-        print(f"| {label} | {code}{mark} | {med:.3f} | {best:.3f} | {med / floor:.1f} | {ok} |", flush=True)
+        row = f"| {label} | {code}{mark} | {med:.3f} | {best:.3f} | {med / floor:.1f} | {ok} |"
+        for other_med, _, other_code in other:
+            row += f" {other_med:.3f}{'' if other_code == want else f' (exit {other_code})'} | {med / other_med:.2f} |"
+        print(row, flush=True)
     print(f"\nload average after: {_load()}")
 
 

@@ -5,6 +5,7 @@ from __future__ import annotations
 import hashlib
 import json
 import math
+import os
 import tomllib
 from collections.abc import Callable, Iterator
 from pathlib import Path
@@ -444,7 +445,6 @@ print(code, pint.compat.HAS_DASK, dask.base.__name__)
                                                     ("library", "0 True dask.base")])
 def test_pint_keeps_its_dask_support_except_in_the_command_line_s_process(tmp_path: Path, process: str,
                                                                           expected: str) -> None:
-    import os
     import subprocess
     import sys
 
@@ -455,3 +455,24 @@ def test_pint_keeps_its_dask_support_except_in_the_command_line_s_process(tmp_pa
                           env=dict(os.environ, XDG_CACHE_HOME=str(tmp_path / "cache")), capture_output=True,
                           text=True, cwd=tmp_path)
     assert proc.stdout.split() == expected.split(), proc.stderr
+
+
+def test_a_memo_is_of_one_installation_of_pint(cache_home: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    import pint
+
+    definitions = Path(pint.__file__).parent / "default_en.txt"
+    if not os.access(definitions, os.W_OK):
+        pytest.skip("pint's files are not ours to touch here")
+    _, fingerprint = units._memo_path()
+    stat = definitions.stat()
+    try:  # pint's definitions edited in place: another fingerprint
+        os.utime(definitions, ns=(stat.st_atime_ns, stat.st_mtime_ns + 1))
+        _forget_memo()
+        assert units._memo_path()[1] != fingerprint
+    finally:
+        os.utime(definitions, ns=(stat.st_atime_ns, stat.st_mtime_ns))
+    _forget_memo()
+    assert units._memo_path()[1] == fingerprint
+    monkeypatch.setattr(units, "_MEMO_FORMAT", 2)  # another layout of the memo: another fingerprint
+    _forget_memo()
+    assert units._memo_path()[1] != fingerprint
