@@ -276,7 +276,7 @@ MEMO_UNITS = sorted(_shipped_units() | {u for us in REFERENCE_UNITS.values() for
 
 
 @pytest.fixture(scope="module")
-def memo_on_disk(tmp_path_factory: pytest.TempPathFactory) -> Iterator[dict[str, units._Verdict]]:
+def memo_on_disk(tmp_path_factory: pytest.TempPathFactory) -> Iterator[dict[str, object]]:
     """The memo after every unit of MEMO_UNITS was converted once (through pint), as a new process reads it."""
     with pytest.MonkeyPatch.context() as mp:
         mp.setenv("XDG_CACHE_HOME", str(tmp_path_factory.mktemp("cache")))
@@ -292,7 +292,7 @@ def memo_on_disk(tmp_path_factory: pytest.TempPathFactory) -> Iterator[dict[str,
     _forget_memo()
 
 
-def test_the_memo_names_the_pint_it_was_written_by(memo_on_disk: dict[str, units._Verdict]) -> None:
+def test_the_memo_names_the_pint_it_was_written_by(memo_on_disk: dict[str, object]) -> None:
     import pint
 
     path, _ = units._memo_path()
@@ -301,8 +301,8 @@ def test_the_memo_names_the_pint_it_was_written_by(memo_on_disk: dict[str, units
 
 
 @pytest.mark.parametrize("unit", MEMO_UNITS)
-def test_the_memo_holds_exactly_pint_s_verdict(memo_on_disk: dict[str, units._Verdict], unit: str) -> None:
-    verdict = memo_on_disk[unit]
+def test_the_memo_holds_exactly_pint_s_verdict(memo_on_disk: dict[str, object], unit: str) -> None:
+    verdict = units._Verdict.from_json(memo_on_disk[unit])
     assert verdict == units._pint_verdict(unit)  # the same words, the same factors to the last bit
     for name, factor in verdict.factors:
         kind = Kind[name]
@@ -310,7 +310,7 @@ def test_the_memo_holds_exactly_pint_s_verdict(memo_on_disk: dict[str, units._Ve
 
 
 @pytest.mark.parametrize("unit", MEMO_UNITS)
-def test_conversion_from_the_memo_is_pint_s(memo_on_disk: dict[str, units._Verdict], unit: str,
+def test_conversion_from_the_memo_is_pint_s(memo_on_disk: dict[str, object], unit: str,
                                             monkeypatch: pytest.MonkeyPatch) -> None:
     def outcome() -> list[float | str]:
         out: list[float | str] = []
@@ -400,7 +400,7 @@ def test_a_corrupt_or_stale_memo_is_never_believed(cache_home: Path, corrupt: Ca
     with pytest.raises(ParameterError, match=r'has unit "in" \(a length\), expected a mass'):
         to_si("1 in", Kind.MASS, "x")
     _forget_memo()
-    assert units._memo().get("in") == units._pint_verdict("in")  # and the memo was written again, right
+    assert units._Verdict.from_json(units._memo()["in"]) == units._pint_verdict("in")  # and written again, right
 
 
 def test_without_a_writable_cache_pint_answers_every_time(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:

@@ -342,13 +342,14 @@ def _memo_path() -> tuple[Path, str] | None:
     return _cache_base() / f"pint-{version}.verdicts", digest.hexdigest()
 
 
-def _read_memo(path: Path, fingerprint: str) -> dict[str, _Verdict]:
-    """The verdicts of the memo at ``path``; empty if it is missing, of another fingerprint or corrupt.
+def _read_memo(path: Path, fingerprint: str) -> dict[str, Any]:
+    """The verdicts of the memo at ``path``, as written (:meth:`_Verdict.to_json`); empty if it is missing, of
+    another fingerprint or corrupt.
 
     The file is one line of header (its format, the fingerprint and the SHA-256
-    of the body), then the body, a JSON object of verdicts. A verdict that is
-    not one as written (whatever the checksum says) is left out, so pint
-    answers for it.
+    of the body), then the body, a JSON object of verdicts. Each is decoded
+    when it is looked up (:func:`_verdict`); one that is not a verdict as
+    written, whatever the checksum says, is not believed: pint answers for it.
     """
     try:
         header, _, body = path.read_bytes().partition(b"\n")
@@ -361,22 +362,17 @@ def _read_memo(path: Path, fingerprint: str) -> dict[str, _Verdict]:
             return {}
     except (OSError, ValueError):
         return {}
-    memo = {}
-    for text, raw in entries.items():
-        try:
-            memo[text] = _Verdict.from_json(raw)
-        except (TypeError, ValueError):
-            continue
-    return memo
+    return entries
 
 
-def _write_memo(path: Path, fingerprint: str, memo: Mapping[str, _Verdict]) -> None:
-    """Write the memo whole into a private file that is then renamed into place (readers see the old or the new)."""
+def _write_memo(path: Path, fingerprint: str, memo: Mapping[str, Any]) -> None:
+    """Write the memo (verdicts as written) whole into a private file that is then renamed into place (readers see
+    the old or the new)."""
     kept = dict(memo)
     # when full, the oldest go first, and of them first the units pint does not know (typing errors)
-    for text in sorted(kept, key=lambda text: kept[text].noun is not None)[:max(0, len(kept) - _MEMO_LIMIT)]:
+    for text in sorted(kept, key=lambda text: kept[text] is not None)[:max(0, len(kept) - _MEMO_LIMIT)]:
         del kept[text]
-    body = json.dumps({text: verdict.to_json() for text, verdict in kept.items()}, separators=(",", ":")).encode()
+    body = json.dumps(kept, separators=(",", ":")).encode()
     header = json.dumps({"format": _MEMO_FORMAT, "fingerprint": fingerprint,
                          "sha256": hashlib.sha256(body).hexdigest()}).encode()
     import tempfile
@@ -392,13 +388,14 @@ def _write_memo(path: Path, fingerprint: str, memo: Mapping[str, _Verdict]) -> N
 
 
 @functools.lru_cache(maxsize=1)
-def _memo() -> dict[str, _Verdict]:
-    """The verdicts known without pint: the memo on disk, as read once by this process, and those added since."""
+def _memo() -> dict[str, Any]:
+    """The verdicts known without pint, as written: the memo on disk, as read once by this process, and those added
+    since."""
     where = _memo_path()
     return _read_memo(*where) if where else {}
 
 
-def _seed() -> dict[str, _Verdict]:
+def _seed() -> dict[str, Any]:
     """pint's verdicts on what a user most likely writes, computed with the first memo of a pint (60 ms, once).
 
     Every unit pint defines, alone (names, symbols, aliases: ``"furlong"``,
@@ -417,15 +414,17 @@ def _seed() -> dict[str, _Verdict]:
                 symbols.add(registry.get_symbol(unit))
     prefixes = {text for prefix in registry._prefixes.values() for text in (prefix.symbol, *prefix.aliases) if text}
     texts.update(dict.fromkeys(sorted(prefix + symbol for prefix in prefixes for symbol in symbols)))
-    return {text: _pint_verdict(text) for text in texts}
+    return {text: _pint_verdict(text).to_json() for text in texts}
 
 
 def _verdict(unit_text: str) -> _Verdict:
     """pint's verdict on ``unit_text``: from the memo if it has it, else from pint, and then remembered."""
     memo = _memo()
-    verdict = memo.get(unit_text)
-    if verdict is not None:
-        return verdict
+    if unit_text in memo:
+        try:
+            return _Verdict.from_json(memo[unit_text])
+        except (TypeError, ValueError):  # not a verdict as written: pint answers, and the memo is mended
+            pass
     verdict = _pint_verdict(unit_text)
     where = _memo_path()
     if where is not None:
@@ -435,11 +434,11 @@ def _verdict(unit_text: str) -> _Verdict:
             fresh = _seed() if not on_disk and os.access(where[0].parent, os.W_OK) else {}
             merged = {**fresh, **on_disk, **memo}
             merged.pop(unit_text, None)
-            merged[unit_text] = verdict  # the newest last: the last to go when the memo is full
+            merged[unit_text] = verdict.to_json()  # the newest last: the last to go when the memo is full
             _write_memo(*where, merged)
         except OSError:  # no writable cache directory: pint answers every time
             pass
-    memo[unit_text] = verdict
+    memo[unit_text] = verdict.to_json()
     return verdict
 
 
