@@ -476,3 +476,19 @@ def test_a_memo_is_of_one_installation_of_pint(cache_home: Path, monkeypatch: py
     monkeypatch.setattr(units, "_MEMO_FORMAT", 2)  # another layout of the memo: another fingerprint
     _forget_memo()
     assert units._memo_path()[1] != fingerprint
+
+
+def test_the_seed_without_pint_s_private_lists_is_the_kinds_units(cache_home: Path,
+                                                                 monkeypatch: pytest.MonkeyPatch) -> None:
+    real = units._registry()
+
+    class Registry:  # a pint without the registry's private lists of units and prefixes
+        def __getattr__(self, name: str) -> object:
+            if name in ("_units", "_prefixes"):
+                raise AttributeError(name)
+            return getattr(real, name)
+
+    monkeypatch.setattr(units, "_registry", Registry)
+    seed = units._seed()
+    assert set(seed) == {text for kind in Kind for text in (kind.si_unit, kind.example)}
+    assert all(units._Verdict.from_json(raw) == units._pint_verdict(text) for text, raw in seed.items())

@@ -396,24 +396,28 @@ def _memo() -> dict[str, Any]:
 
 
 def _seed() -> dict[str, Any]:
-    """pint's verdicts on what a user most likely writes, computed with the first memo of a pint (60 ms, once).
+    """pint's verdicts on what a user most likely writes, computed with the first memo of a pint (once).
 
-    Every unit pint defines, alone (names, symbols, aliases: ``"furlong"``,
-    ``"psi"``); every prefix of pint's on the symbols of the units of the kinds
-    (``"kg"``, ``"mm"``, ``"kN"``, ``"MPa"``, ``"ms"``); and the kinds' own
-    units and examples (``"N*m"``, ``"kg*m^2"``). All of them pint's own
-    names, none written here.
+    The kinds' own units and examples (``"N*m"``, ``"kg*m^2"``); every unit
+    pint defines, alone (names, symbols, aliases: ``"furlong"``, ``"psi"``);
+    and every prefix of pint's on the symbols of the units of the kinds
+    (``"kg"``, ``"mm"``, ``"kN"``, ``"MPa"``, ``"ms"``). All of them pint's
+    own names, none written here. The lists of units and prefixes are pint's
+    private attributes: if another pint has them no more, the seed is the
+    kinds' units alone.
     """
     registry = _registry()
-    texts = dict.fromkeys(registry._units)
-    symbols = set()
-    for kind in Kind:
-        texts.update(dict.fromkeys((kind.si_unit, kind.example)))
-        for name in registry.parse_units(kind.si_unit)._units:
-            for _, unit, _ in registry.parse_unit_name(name):
-                symbols.add(registry.get_symbol(unit))
-    prefixes = {text for prefix in registry._prefixes.values() for text in (prefix.symbol, *prefix.aliases) if text}
-    texts.update(dict.fromkeys(sorted(prefix + symbol for prefix in prefixes for symbol in symbols)))
+    texts = dict.fromkeys(text for kind in Kind for text in (kind.si_unit, kind.example))
+    try:
+        texts.update(dict.fromkeys(registry._units))
+        symbols = {registry.get_symbol(unit) for kind in Kind
+                   for name, _ in registry.Quantity(1.0, kind.si_unit).unit_items()
+                   for _, unit, _ in registry.parse_unit_name(name)}
+        prefixes = {text for prefix in registry._prefixes.values() for text in (prefix.symbol, *prefix.aliases)
+                    if text}
+        texts.update(dict.fromkeys(sorted(prefix + symbol for prefix in prefixes for symbol in symbols)))
+    except (AttributeError, TypeError, ValueError):
+        pass
     return {text: _pint_verdict(text).to_json() for text in texts}
 
 
