@@ -22,6 +22,16 @@ from tiremodel.units import Kind, to_si, ureg, vector_to_si
 
 LBF = 0.45359237 * 9.80665  # pound-force [N]
 
+@pytest.fixture(scope="module", autouse=True)
+def _private_cache(tmp_path_factory: pytest.TempPathFactory) -> Iterator[None]:
+    """This module's conversions (hypothesis's junk among them) go to a cache of its own, not the user's."""
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setenv("XDG_CACHE_HOME", str(tmp_path_factory.mktemp("units_cache")))
+        _forget_memo()
+        yield
+    _forget_memo()
+
+
 # Units the reference page lists for the tire radius.
 LENGTH_UNITS = ["m", "um", "mm", "cm", "km", "in", "ft", "yd", "mi", "nmi"]
 
