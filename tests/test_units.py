@@ -467,25 +467,39 @@ def test_pint_keeps_its_dask_support_except_in_the_command_line_s_process(tmp_pa
     assert proc.stdout.split() == expected.split(), proc.stderr
 
 
-def test_a_memo_is_of_one_installation_of_pint(cache_home: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+def _copy_of_pint(site: Path) -> Path:
+    """pint's package and its dist-info copied into ``site`` (another environment with the same pint)."""
+    import shutil
+
     import pint
 
-    definitions = Path(pint.__file__).parent / "default_en.txt"
-    if not os.access(definitions, os.W_OK):
-        pytest.skip("pint's files are not ours to touch here")
+    package = Path(pint.__file__).parent
+    (info,) = package.parent.glob("pint-*.dist-info")
+    shutil.copytree(package, site / "pint", ignore=shutil.ignore_patterns("__pycache__", "testsuite"))
+    shutil.copytree(info, site / info.name)
+    record = site / info.name / "RECORD"  # its console script names its environment
+    record.write_text(record.read_text().replace("bin/pint-convert,sha256=", "bin/pint-convert,sha256=other"))
+    return site
+
+
+def test_a_memo_is_of_one_pint_not_of_one_environment(cache_home: Path, tmp_path: Path,
+                                                     monkeypatch: pytest.MonkeyPatch) -> None:
     _, fingerprint = units._memo_path()
-    stat = definitions.stat()
-    try:  # pint's definitions edited in place: another fingerprint
-        os.utime(definitions, ns=(stat.st_atime_ns, stat.st_mtime_ns + 1))
-        _forget_memo()
-        assert units._memo_path()[1] != fingerprint
-    finally:
-        os.utime(definitions, ns=(stat.st_atime_ns, stat.st_mtime_ns))
+    import importlib.machinery
+
+    site = _copy_of_pint(tmp_path / "site")
+    spec = importlib.machinery.PathFinder.find_spec("pint", [str(site)])
+    monkeypatch.setattr(units.importlib.util, "find_spec", lambda name: spec)  # pint, as found in that environment
     _forget_memo()
-    assert units._memo_path()[1] == fingerprint
-    monkeypatch.setattr(units, "_MEMO_FORMAT", 2)  # another layout of the memo: another fingerprint
+    where, same = units._memo_path()
+    assert str(site) not in str(where) and same == fingerprint  # the same pint elsewhere: one memo
+    definitions = site / "pint" / "default_en.txt"
+    definitions.write_text(definitions.read_text() + "\nfathom_ = 6 * foot\n")  # pint's definitions edited
     _forget_memo()
     assert units._memo_path()[1] != fingerprint
+    monkeypatch.setattr(units, "_MEMO_FORMAT", 2)  # another layout of the memo: another fingerprint
+    _forget_memo()
+    assert units._memo_path()[1] not in (fingerprint, same)
 
 
 def test_the_seed_without_pint_s_private_lists_is_the_kinds_units(cache_home: Path,

@@ -311,12 +311,14 @@ _MEMO_LIMIT = 4096
 def _memo_path() -> tuple[Path, str] | None:
     """Where the memo of the installed pint lives, and its fingerprint; None if pint's installation is not found.
 
-    Found without importing pint: the fingerprint is the SHA-256 of the
-    RECORD of pint's distribution (every file installed, with its hash), of
-    where pint is and the size and time of its definition files (``*.txt``:
-    an edit in place is seen), and of this module's source (the registry's
-    additions, the kinds and their words). Another pint, or a change here, is
-    another fingerprint, and the memo written under the old one is ignored.
+    Found without importing pint: the fingerprint is the SHA-256 of the lines
+    of pint's RECORD that list its package (every file with its hash: not the
+    console script, whose first line names the environment), of the content
+    of its definition files (``*.txt``: an edit in place is seen), and of this
+    module's source (the registry's additions, the kinds and their words).
+    Another pint, or a change here, is another fingerprint, and the memo
+    written under the old one is ignored; the same pint installed in two
+    environments is one fingerprint, so they share one memo.
     """
     try:
         spec = importlib.util.find_spec("pint")
@@ -327,13 +329,13 @@ def _memo_path() -> tuple[Path, str] | None:
                  entry.name.lower().startswith("pint-") and entry.name.endswith(".dist-info")]
         if len(infos) != 1:
             return None
-        digest = hashlib.sha256(Path(infos[0].path, "RECORD").read_bytes())
         package = Path(spec.origin).parent
-        digest.update(str(package).encode())
+        record = Path(infos[0].path, "RECORD").read_text(encoding="utf-8").splitlines()
+        digest = hashlib.sha256("\n".join(sorted(line for line in record
+                                                 if line.startswith(package.name + "/"))).encode())
         for entry in sorted(os.scandir(package), key=lambda entry: entry.name):
             if entry.name.endswith(".txt"):
-                stat = entry.stat()
-                digest.update(f"{entry.name} {stat.st_size} {stat.st_mtime_ns}".encode())
+                digest.update(entry.name.encode() + b"\0" + Path(entry.path).read_bytes())
         digest.update(Path(__file__).read_bytes())
         digest.update(str(_MEMO_FORMAT).encode())
     except (OSError, ValueError, ImportError):
