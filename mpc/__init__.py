@@ -6,15 +6,40 @@
 - :mod:`mpc.estimator`: the slip observer and the friction estimator (the belief, the probe);
 - :mod:`mpc.baseline`: the classical baseline, a rule-based ABS / traction-control cycle;
 - :mod:`mpc.linear`: linearisation to a python-control StateSpace and a PI design on it;
-- :mod:`mpc.closed_loop`: a sampled controller against the hybrid IDAS plant.
+- :mod:`mpc.closed_loop`: a sampled controller against the hybrid IDAS plant;
+- :mod:`mpc.compiled`: the whole control step generated to C, compiled, exported;
+- :mod:`mpc.sections`: the scenario sections the controllers read (keys, units, rules; no engine).
 """
 
-from .baseline import CycleConfig, SlipCycleController
-from .estimator import Belief, EstimatorConfig, FrictionEstimator, SlipObserver
-from .linear import OperatingPoint, PIDesign, design_pi, linearize
-from .measurement import BeliefPrior, Measurement, MeasurementSpec, Road, Sensors
-from .smooth import SmoothingWidths, SmoothQuarterCar
-from .traction import MPCConfig, SolveRecord, TractionMPC
+import importlib
+from typing import Any
+
+_EXPORTS = {
+    "CycleConfig": "baseline", "SlipCycleController": "baseline",
+    "Belief": "estimator", "EstimatorConfig": "estimator", "FrictionEstimator": "estimator",
+    "SlipObserver": "estimator",
+    "OperatingPoint": "linear", "PIDesign": "linear", "design_pi": "linear", "linearize": "linear",
+    "BeliefPrior": "sections", "MeasurementSpec": "sections", "Road": "sections",
+    "Measurement": "measurement", "Sensors": "measurement",
+    "SmoothingWidths": "smooth", "SmoothQuarterCar": "smooth",
+    "MPCConfig": "traction", "SolveRecord": "traction", "TractionMPC": "traction",
+}
+"""Each public name and its module: a module loads when one of its names is first used (``import mpc`` stays
+cheap, so that the command line checks a scenario before the controllers load)."""
+
+
+def __getattr__(name: str) -> Any:
+    module = _EXPORTS.get(name)
+    if module is None:
+        raise AttributeError(f"module 'mpc' has no attribute {name!r}")
+    value = getattr(importlib.import_module(f".{module}", __name__), name)
+    globals()[name] = value
+    return value
+
+
+def __dir__() -> list[str]:
+    return sorted([*globals(), *_EXPORTS])
+
 
 __all__ = [
     "Belief",

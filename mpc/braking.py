@@ -100,8 +100,8 @@ from tiremodel.profiles import Basis, Profile, ProfileInterpolation
 from tiremodel.results import EXTRA_COLUMNS, RESULT_COLUMNS, SimulationResult
 from tiremodel.runner import simulate
 from tiremodel.scenario import Scenario, read_section
-from tiremodel.units import Kind
 
+from .sections import OPTIMAL_CONTROL_KEYS
 from .smooth import SmoothingWidths, SmoothQuarterCar
 
 __all__ = ["OBJECTIVES", "OPTIMAL_CONTROL_KEYS", "BrakingConfig", "BrakingProblem", "BrakingSolution",
@@ -109,12 +109,7 @@ __all__ = ["OBJECTIVES", "OPTIMAL_CONTROL_KEYS", "BrakingConfig", "BrakingProble
 
 OBJECTIVES = ("min_stopping_distance", "min_stopping_time")
 
-OPTIMAL_CONTROL_KEYS: dict[str, Kind | type] = {
-    "objective": str, "max_brake_torque": Kind.TORQUE, "max_torque_rate": Kind.TORQUE_RATE, "intervals": int,
-    "smoothing_rise": Kind.VELOCITY, "smoothing_decay": Kind.VELOCITY, "refine_tolerance": Kind.DIMENSIONLESS,
-    "traction_margin": Kind.DIMENSIONLESS,
-}
-"""The keys of ``[optimal_control]`` with the kind of their values."""
+
 
 DEGREE = 3
 """Radau collocation points per interval."""

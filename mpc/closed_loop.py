@@ -23,32 +23,18 @@ from tiremodel.options import FrictionModel
 from tiremodel.results import SimulationResult
 from tiremodel.runner import build_simulator
 from tiremodel.scenario import Scenario, read_section
-from tiremodel.units import Kind
 
 from .baseline import CycleConfig, SlipCycleController
 from .estimator import Belief, EstimatorConfig, FrictionEstimator, SlipObserver
-from .measurement import ROAD_KEYS, Road, Sensors, parse_measurement, parse_road
+from .measurement import Road, Sensors, parse_measurement, parse_road
+from .sections import CONTROLLER_KEYS
 from .smooth import SmoothingWidths
 from .traction import MPCConfig, TractionMPC
 
 __all__ = ["CONTROLLER_KEYS", "ClosedLoop", "Implementation", "build_controller", "build_step",
            "simulate_closed_loop", "summarize"]
 
-CONTROLLER_KEYS: dict[str, dict[str, Kind | type]] = {
-    "mpc": {
-        "type": str, "sample_time": Kind.TIME, "horizon": int, "weight_tracking": Kind.DIMENSIONLESS,
-        "weight_rate": Kind.DIMENSIONLESS, "weight_slip": Kind.DIMENSIONLESS,
-        "traction_margin": Kind.DIMENSIONLESS, "torque_rate_limit": Kind.TORQUE_RATE,
-        "smoothing_rise": Kind.VELOCITY, "smoothing_decay": Kind.VELOCITY, "qp_solver": str, "iterations": int,
-        "max_solve_time": Kind.TIME, "max_qp_iterations": int, "implementation": str, **ROAD_KEYS,
-    },
-    "pi": {
-        "type": str, "sample_time": Kind.TIME, "dump_fraction": Kind.DIMENSIONLESS,
-        "reapply_fraction": Kind.DIMENSIONLESS, "reapply_rate": Kind.FREQUENCY, "ramp_doubling": Kind.TIME,
-        **ROAD_KEYS,
-    },
-}
-"""The keys each controller type takes in ``[controller]``, with the kind of their values."""
+
 
 
 class Implementation(enum.Enum):

@@ -95,17 +95,48 @@ def controller_keys(ctype: str) -> Mapping[str, Any]:
     """The keys ``[controller]`` takes under ``type = ctype``, with the kinds of their values."""
     if ctype == "none":
         return OPEN_LOOP_KEYS
-    from mpc.closed_loop import CONTROLLER_KEYS
+    from mpc.sections import CONTROLLER_KEYS
 
     return CONTROLLER_KEYS[ctype]
+
+
+def validate_sections(controller: Mapping[str, Any], measurement: Mapping[str, Any],
+                      optimal_control: Mapping[str, Any], file: str) -> None:
+    """Check ``[controller]``, ``[measurement]`` and the keys and units of ``[optimal_control]``.
+
+    Every key known for the controller's type (``"none"`` included), its unit,
+    the road and the prior belief, the sensors' noise. Loads neither the
+    engine nor the controllers (only :mod:`mpc.sections`), so a wrong unit
+    there is reported as fast as anywhere else.
+
+    Raises
+    ------
+    ScenarioError
+        Naming the file and the key.
+    """
+    ctype = str(controller.get("type", "none")).lower()
+    cfg = read_section(controller, "controller", controller_keys(ctype), file, f" for type = \"{ctype}\"")
+    if "sample_time" in cfg and not cfg["sample_time"] > 0:
+        raise ScenarioError(f"controller.sample_time: {controller['sample_time']!r} must be > 0", file,
+                            "controller.sample_time")
+    if ctype != "none":  # [controller].road and its belief, [measurement] (control.md)
+        from mpc.sections import parse_measurement, parse_road
+
+        parse_road(cfg, file)
+        parse_measurement(measurement, file)
+    if optimal_control:
+        from mpc.sections import OPTIMAL_CONTROL_KEYS
+
+        read_section(optimal_control, "optimal_control", OPTIMAL_CONTROL_KEYS, file)
 
 
 def validate(scn: Scenario) -> None:
     """Check the sections the layers above the simulator read, before any work starts.
 
     ``[expect]`` (keys, units, bounds that contradict each other), ``[controller]``
-    (every key known for its type, under every type, ``"none"`` included) and
-    ``[optimal_control]`` (its keys and rules), whatever the command will run.
+    (every key known for its type, under every type, ``"none"`` included),
+    ``[measurement]`` and ``[optimal_control]`` (its keys and rules), whatever
+    the command will run.
 
     Raises
     ------
@@ -113,24 +144,16 @@ def validate(scn: Scenario) -> None:
         Naming the file and the key.
     """
     parse_expectations(scn.expect, scn.file)
-    ctype = scn.controller_type
-    cfg = read_section(scn.controller, "controller", controller_keys(ctype), scn.file, f" for type = \"{ctype}\"")
-    if "sample_time" in cfg and not cfg["sample_time"] > 0:
-        raise ScenarioError(f"controller.sample_time: {scn.controller['sample_time']!r} must be > 0", scn.file,
-                            "controller.sample_time")
-    if "qp_solver" in cfg:
+    validate_sections(scn.controller, scn.measurement, scn.optimal_control, scn.file)
+    qp_solver = scn.controller.get("qp_solver")
+    if qp_solver is not None:
         import casadi
 
-        if not casadi.has_conic(cfg["qp_solver"]):
+        if not (isinstance(qp_solver, str) and casadi.has_conic(qp_solver)):
             known = [name for name in QP_SOLVERS if casadi.has_conic(name)]
-            raise ScenarioError(f"controller.qp_solver: {cfg['qp_solver']!r} is not a QP solver of this CasADi; "
+            raise ScenarioError(f"controller.qp_solver: {qp_solver!r} is not a QP solver of this CasADi; "
                                 f"use one of {', '.join(known)}", scn.file, "controller.qp_solver")
-    if ctype != "none":  # [controller].road and its belief, [measurement] (control.md)
-        from mpc.measurement import parse_measurement, parse_road
-
-        parse_road(cfg, scn.file)
-        parse_measurement(scn.measurement, scn.file)
-    if scn.optimal_control:
+    if scn.optimal_control:  # its rules (the keys and units are checked)
         from mpc.braking import BrakingConfig
 
         BrakingConfig.from_scenario(scn)

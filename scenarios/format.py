@@ -306,6 +306,9 @@ def parse_scenario(data: Mapping[str, Any], file: str = "<scenario>") -> Scenari
     expect = rd.section("expect")
     parse_expectations(expect, file)  # its bounds and their units (checked again by dispatch.validate)
     optimal_control = rd.section("optimal_control")
+    from .dispatch import validate_sections  # the controllers' sections: their keys and units, no engine
+
+    validate_sections(controller, measurement, optimal_control, file)
 
     # the model: every value is read and converted, the engine's modules (CasADi) load now ---------
     from tiremodel.hybrid import InitialState

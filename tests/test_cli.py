@@ -275,9 +275,17 @@ WRONG_UNITS: list[tuple[str, Any, list[str]]] = [
      ["rig.speed", "(an angular velocity), expected a velocity"]),
     ("expect-distance-in-kg", dict(scenario(), expect={"max_stopping_distance": "40 kg"}),
      ["expect.max_stopping_distance", "(a mass), expected a length"]),
+    ("controller-sample-time-in-kg", _bad(controller={"type": "mpc", "sample_time": "10 kg"}),
+     ["controller.sample_time", "(a mass), expected a time"]),
+    ("controller-rate-limit-in-n", _bad(controller={"type": "mpc", "torque_rate_limit": "5000 N"}),
+     ["controller.torque_rate_limit", "(a force)"]),
+    ("measurement-noise-in-m", _bad(controller={"type": "pi"}, measurement={"wheel_speed_noise": "0.02 m"}),
+     ["measurement.wheel_speed_noise", "(a length), expected an angular velocity"]),
+    ("optimal-control-torque-in-m", _bad(optimal_control={"max_brake_torque": "3000 m"}),
+     ["optimal_control.max_brake_torque", "(a length), expected a torque"]),
 ]
-"""Wrong units in the sections the scenario layer reads itself: reported before NumPy, CasADi (and, for a unit
-seen before, pint) are loaded."""
+"""Wrong units in the sections the scenario layer and the controllers' sections (mpc.sections) read: reported
+before NumPy, CasADi, the controllers (and, for a unit seen before, pint) are loaded."""
 
 
 BAD_INPUTS: list[tuple[str, Any, list[str]]] = [
@@ -661,13 +669,14 @@ def test_module_entry_point_bad_input_one_line_no_traceback(tmp_path):
 _PROBE = """import sys
 from scenarios.cli import main
 code = main(["simulate", sys.argv[1], "--out", sys.argv[2]])
-print(code, *sorted(name for name in ("pint", "numpy", "casadi", "mpc") if name in sys.modules))
+print(code, *sorted(name for name in ("pint", "numpy", "casadi", "mpc.closed_loop", "mpc.braking", "mpc.traction")
+                    if name in sys.modules))
 """
 
 
 def _probe(path: Path, cache: Path) -> subprocess.CompletedProcess[str]:
     """Run ``tiremodel simulate`` on ``path`` in a fresh process with its own cache; it prints its exit code and
-    which of pint, NumPy, CasADi and mpc it loaded."""
+    which of pint, NumPy, CasADi and the controllers it loaded."""
     env = dict(os.environ, XDG_CACHE_HOME=str(cache))
     return subprocess.run([sys.executable, "-c", _PROBE, str(path), str(path.with_suffix(".csv"))], env=env,
                           capture_output=True, text=True, cwd=path.parent)
