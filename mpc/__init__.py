@@ -11,8 +11,8 @@
 - :mod:`mpc.sections`: the scenario sections the controllers read (keys, units, rules; no engine).
 """
 
-import importlib
-from typing import Any
+
+from tiremodel.lazy import lazy_exports
 
 _EXPORTS = {
     "CycleConfig": "baseline", "SlipCycleController": "baseline",
@@ -28,17 +28,7 @@ _EXPORTS = {
 cheap, so that the command line checks a scenario before the controllers load)."""
 
 
-def __getattr__(name: str) -> Any:
-    module = _EXPORTS.get(name)
-    if module is None:
-        raise AttributeError(f"module 'mpc' has no attribute {name!r}")
-    value = getattr(importlib.import_module(f".{module}", __name__), name)
-    globals()[name] = value
-    return value
-
-
-def __dir__() -> list[str]:
-    return sorted([*globals(), *_EXPORTS])
+__getattr__, __dir__ = lazy_exports(__name__, globals(), _EXPORTS)
 
 
 __all__ = [
