@@ -97,7 +97,8 @@ def replay(scn, config, calls, build_root: Path) -> np.ndarray:
 
 
 def run(scn, implementation: str, solvers: dict, build_root: Path, repeat: int = 0):
-    """One closed-loop run: per-step times [ms], the result, fallbacks, acados's own solve times [ms]."""
+    """One closed-loop run: per-step wall times [ms], the result, fallbacks, acados's own solve times [ms], capped
+    samples, per-step CPU times [ms]."""
     from mpc.closed_loop import build_controller
     from tiremodel.runner import build_simulator, quiet_casadi
     from acados_mpc import AcadosLaw, build_ocp_solver
@@ -141,7 +142,8 @@ def run(scn, implementation: str, solvers: dict, build_root: Path, repeat: int =
     capped = None if law is not None else sum(bool(getattr(r, "capped", False)) for r in ctl.records)
     # the loop's own step time: ClosedLoop.__call__ (and CompiledLoop's) minus the sensors' measure
     solvers["calls"] = calls if implementation == "python" else solvers.get("calls", [])
-    return np.array(loop.step_times), result, failures, np.array(own), capped
+    # and the same steps' thread CPU time, which the other processes of a shared machine do not lengthen
+    return np.array(loop.step_times), result, failures, np.array(own), capped, np.array(loop.step_cpu_times)
 
 
 def figures(scn, result) -> tuple[str, bool]:
@@ -198,10 +200,10 @@ def main(argv=None) -> int:
     print("step = ClosedLoop.__call__ minus the sensors' measure (observer + estimator + control law), wall clock [ms]; "
           "acados own = its solver's time_tot of the same steps\n")
     hdr = (f"{'scenario':<22} {'implementation':<26} {'steps':>5} {'median':>7} {'p99':>7} {'max':>7} {'x py':>5} "
-           f"{'fb':>3} {'own med':>7} | [expect] figures")
+           f"{'fb':>3} {'own med':>7} {'cpu p99':>7} {'cpu max':>7} | [expect] figures")
     print(hdr)
     print("-" * (len(hdr) + 40))
-    worst: dict[str, list[float]] = {n: [0.0, 0.0, 0.0] for n in names}
+    worst: dict[str, list[float]] = {n: [0.0, 0.0, 0.0, 0.0] for n in names}
     for f in files:
         scn = load_scenario(f)
         # build every acados solver first (compilation is not part of any step)
@@ -225,11 +227,13 @@ def main(argv=None) -> int:
                       f"samples converged in both, largest relative difference {c['max_rel_diff']:.1e} "
                       f"(converged: fast_newton {c['casadi_fast_newton_converged']}, IRK {c['acados_irk_converged']})")
         steps: dict[str, list] = {n: [] for n in names}
+        cpus: dict[str, list] = {n: [] for n in names}
         last: dict[str, tuple] = {}
         for r in range(args.repeats):
             for name in names:
-                s, result, fails, own, capped = run(scn, name, solvers, build_root, r)
+                s, result, fails, own, capped, cpu = run(scn, name, solvers, build_root, r)
                 steps[name].append(s)
+                cpus[name].append(cpu)
                 last[name] = (result, fails, own, capped)
         py_med = float(np.median(np.concatenate(steps["python"])))
         if not args.no_replay:
@@ -240,20 +244,22 @@ def main(argv=None) -> int:
                           f"median {np.median(d):.2g}, max {np.max(d):.2g} N*m over {len(d)} samples")
         for name in names:
             s = np.concatenate(steps[name])
+            cpu = np.concatenate(cpus[name])
             result, fails, own, capped = last[name]
             text, ok = figures(scn, result)
             med, p99, mx = float(np.median(s)), float(np.percentile(s, 99)), float(np.max(s))
             w = worst[name]
-            w[0], w[1], w[2] = max(w[0], med), max(w[1], p99), max(w[2], mx)
+            w[0], w[1], w[2], w[3] = max(w[0], med), max(w[1], p99), max(w[2], mx), max(w[3], float(np.max(cpu)))
             own_med = f"{np.median(own):7.3f}" if len(own) else f"{'':>7}"
             cap = f", capped {capped}" if capped is not None else ""
             print(f"{f.stem:<22} {name:<26} {len(s):>5} {med:>7.3f} {p99:>7.3f} {mx:>7.2f} {med / py_med:>5.2f} "
-                  f"{fails:>3} {own_med} | {'PASS' if ok else 'FAIL'} {text}{cap}")
+                  f"{fails:>3} {own_med} {np.percentile(cpu, 99):>7.3f} {np.max(cpu):>7.2f} | "
+                  f"{'PASS' if ok else 'FAIL'} {text}{cap}")
         print()
     print(f"load average {load()} at the end")
-    print("worst over the scenarios (median, p99, max of the per-step times) [ms]:")
-    for name, (med, p99, mx) in worst.items():
-        print(f"  {name:<26} median {med:.3f}, p99 {p99:.3f}, max {mx:.2f}")
+    print("worst over the scenarios (median, p99, max of the per-step wall times; max of the CPU times) [ms]:")
+    for name, (med, p99, mx, cmx) in worst.items():
+        print(f"  {name:<26} median {med:.3f}, p99 {p99:.3f}, max {mx:.2f}, CPU max {cmx:.2f}")
     print("x py = median / the python path's median; fb = fallbacks (failed solves: the shifted plan applied)")
     return 0
 

@@ -83,11 +83,12 @@ class ClosedLoop:
         self.headroom = headroom
         self.beliefs: list[tuple[float, Belief]] = []
         self.step_times: list[float] = []
+        self.step_cpu_times: list[float] = []
         self._torque = 0.0
 
     def __call__(self, t: float, plant: Mapping[str, float]) -> float:
         meas = self.sensors.measure(t, plant)
-        start = time.perf_counter()
+        start, cpu = time.perf_counter(), time.thread_time()
         state = self.observer.update(meas, self._torque)
         if self.estimator is not None:
             belief = self.estimator.update(t, state, self._torque)
@@ -99,6 +100,7 @@ class ClosedLoop:
         self._torque = float(self.law(t, V_x=state.V_x, Omega=state.Omega, demand=meas.demand, N=N, M=M,
                                       slipping=state.slipping))
         self.step_times.append((time.perf_counter() - start) * 1e3)
+        self.step_cpu_times.append((time.thread_time() - cpu) * 1e3)
         return self._torque
 
     @property
@@ -261,10 +263,12 @@ def simulate_closed_loop(scn: Scenario) -> tuple[SimulationResult, dict[str, Any
 def _summary(scn: Scenario, controller: Any, loop: Any, design: Any, sample_time: float) -> dict[str, Any]:
     """The controller summary: solve times and statuses, the design, what the controller knew of the road."""
     summary = summarize(scn.controller_type, controller)
-    # the whole step of a sample (observer, estimator, controller), as a real controller would spend it
-    steps = np.array(loop.step_times) if loop.step_times else np.zeros(1)
-    summary["step_time_ms"] = {"median": float(np.median(steps)), "p99": float(np.percentile(steps, 99)),
-                               "max": float(np.max(steps))}
+    # the whole step of a sample (observer, estimator, controller), as a real controller would spend it: wall
+    # clock, and the thread's CPU time (which a shared machine's other processes do not lengthen)
+    for key, times in (("step_time_ms", loop.step_times), ("step_cpu_time_ms", loop.step_cpu_times)):
+        steps = np.array(times) if times else np.zeros(1)
+        summary[key] = {"median": float(np.median(steps)), "p99": float(np.percentile(steps, 99)),
+                        "max": float(np.max(steps))}
     summary["design"] = design
     summary["sample_time_s"] = sample_time
     summary["road"] = Road.KNOWN.value if loop.known_road else Road.ESTIMATED.value

@@ -464,6 +464,7 @@ class CompiledLoop:
         self.failures: list[tuple[float, str, tuple[float, float]]] = []
         self.beliefs: list[tuple[float, Belief]] = []
         self.step_times: list[float] = []
+        self.step_cpu_times: list[float] = []
         self.breakaways = 0
 
     def __call__(self, t: float, plant: Mapping[str, float]) -> float:
@@ -472,9 +473,10 @@ class CompiledLoop:
         self._in[:] = (t, meas.Omega, meas.V_x, meas.a_x, meas.demand,
                        nan if meas.N is None else meas.N, nan if meas.mu_s is None else meas.mu_s,
                        nan if meas.mu_k is None else meas.mu_k)
-        start = time.perf_counter()
+        start, cpu = time.perf_counter(), time.thread_time()
         code = self._step(*self._args)
         elapsed = (time.perf_counter() - start) * 1e3
+        self.step_cpu_times.append((time.thread_time() - cpu) * 1e3)
         self.step_times.append(elapsed)
         if code == Status.ERROR:
             raise TireModelError(f"t = {t:.6g} s: the compiled controller's step failed inside a generated function")
