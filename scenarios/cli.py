@@ -144,6 +144,9 @@ def _load(file: str) -> Scenario:
     from .dispatch import validate
 
     validate(scn)
+    from tiremodel.units import seed_memo
+
+    seed_memo()  # the memo of pint's verdicts, seeded once the input is known good (not on an error's path)
     return scn
 
 

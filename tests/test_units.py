@@ -346,6 +346,7 @@ def test_conversion_from_the_memo_is_pint_s(memo_on_disk: dict[str, object], uni
 
 def test_a_unit_seen_before_is_converted_without_pint(cache_home: Path, monkeypatch: pytest.MonkeyPatch) -> None:
     assert to_si("3 ft", Kind.LENGTH, "x") == ureg.Quantity(3.0, "ft").to("m").magnitude
+    units.seed_memo()  # as the command line does once a scenario has been read without error
     _forget_memo()
     monkeypatch.setattr(units, "_pint_verdict", _pint_must_not_answer)
     assert to_si("3 ft", Kind.LENGTH, "x") == ureg.Quantity(3.0, "ft").to("m").magnitude
@@ -516,3 +517,18 @@ def test_the_seed_without_pint_s_private_lists_is_the_kinds_units(cache_home: Pa
     seed = units._seed()
     assert set(seed) == {text for kind in Kind for text in (kind.si_unit, kind.example)}
     assert all(units._Verdict.from_json(raw) == units._pint_verdict(text) for text, raw in seed.items())
+
+
+def test_a_wrong_unit_on_a_new_machine_does_not_wait_for_the_seed(cache_home: Path) -> None:
+    with pytest.raises(ParameterError, match="expected a velocity"):
+        to_si("20 kg", Kind.VELOCITY, "speed")
+    assert set(units._memo()) == {"kg"}  # the one verdict, written at once; no seed on the error's path
+    _forget_memo()
+    assert to_si("36 km/h", Kind.VELOCITY, "speed") == pytest.approx(10.0)
+    units.seed_memo()  # what the command line does once a scenario has been read without error
+    _forget_memo()
+    memo = units._memo()  # as the next process reads it
+    assert {"kg", "km/h", "N*m", "psi", "mm"} <= set(memo) and len(memo) > 100
+    units.seed_memo()  # once: a seeded memo is left as it is
+    _forget_memo()
+    assert units._memo() == memo

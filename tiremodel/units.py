@@ -423,6 +423,28 @@ def _seed() -> dict[str, Any]:
     return {text: _pint_verdict(text).to_json() for text in texts}
 
 
+def seed_memo() -> None:
+    """Seed the memo of this pint with :func:`_seed`'s verdicts, once (some 0.3 s; nothing when it holds them).
+
+    Called by the command line once a scenario has been read without error,
+    before its real work: a wrong unit's one-line error on a new machine does
+    not wait for it.
+    """
+    where = _memo_path()
+    if where is None:
+        return
+    on_disk = _read_memo(*where)
+    if all(kind.si_unit in on_disk for kind in Kind):  # seeded (the seed holds every kind's SI unit)
+        return
+    try:
+        where[0].parent.mkdir(parents=True, exist_ok=True)
+        if os.access(where[0].parent, os.W_OK):
+            _write_memo(*where, {**_seed(), **on_disk})
+    except OSError:
+        pass
+    _memo.cache_clear()
+
+
 def _verdict(unit_text: str) -> _Verdict:
     """pint's verdict on ``unit_text``: from the memo if it has it, else from pint, and then remembered."""
     memo = _memo()
@@ -437,8 +459,7 @@ def _verdict(unit_text: str) -> _Verdict:
         try:
             on_disk = _read_memo(*where)  # what other processes added since this one read it
             where[0].parent.mkdir(parents=True, exist_ok=True)
-            fresh = _seed() if not on_disk and os.access(where[0].parent, os.W_OK) else {}
-            merged = {**fresh, **on_disk, **memo}
+            merged = {**on_disk, **memo}
             merged.pop(unit_text, None)
             merged[unit_text] = verdict.to_json()  # the newest last: the last to go when the memo is full
             _write_memo(*where, merged)
