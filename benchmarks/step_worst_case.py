@@ -1,13 +1,15 @@
 """The compiled control step's cost per QP iteration, and its worst case under the iteration cap.
 
-A sample's work is the prepare function, then at most ``2 * iterations`` QPs
-(the warm start and the cold retry of each real-time iteration) of at most
-``max_qp_iterations`` iterations each, then the finish. This script runs the
+A sample's work is the prepare function, then its QPs (the warm start and
+the cold retry of each real-time iteration), ``max_qp_iterations`` QP
+iterations in all at most, then the finish. This script runs the
 compiled controller in closed loop against the hybrid IDAS plant on shipped
 scenarios, measures each step's thread CPU time (immune to the other
 processes of a shared machine, unlike wall time) beside its QP iterations,
 fits ``time = base + per_iteration * iterations``, and prints the worst case
-the cap allows beside the slowest step seen, wall and CPU. A second run with
+the budget allows (``base + max_qp_iterations * per_iteration``, with the fitted
+cost and with the dearest iteration seen in a sample of 5 or more) beside the
+slowest step seen, wall and CPU. A second run with
 the cap cut to 3 makes samples hit it, to show the cap holding.
 
 Usage: ``python benchmarks/step_worst_case.py [--markdown]``
@@ -68,13 +70,17 @@ def main() -> None:
             it, cpu = m["iterations"], m["cpu"]
             A = np.column_stack([np.ones_like(cpu), it])
             (base, per_it), *_ = np.linalg.lstsq(A, cpu, rcond=None)
-            worst = base + 2 * m["rti"] * m["cap"] * per_it
+            long = it >= 5
+            dearest = float(np.max((cpu[long] - max(base, 0.0)) / it[long])) if np.any(long) else per_it
+            worst = max(base, 0.0) + m["cap"] * per_it
+            worst_dear = max(base, 0.0) + m["cap"] * dearest
             rows.append((path.split("/")[-1], m["cap"], len(cpu), int(np.max(it)), m["capped"], base * 1e3,
-                         per_it * 1e3, worst, float(np.max(cpu)), float(np.percentile(cpu, 99)),
-                         float(np.max(m["wall"]))))
-    head = ("scenario", "cap", "steps", "max QP it", "capped", "base us", "us/iteration", "worst case ms",
-            "max CPU ms", "p99 CPU ms", "max wall ms")
-    fmt = ("{}", "{}", "{}", "{}", "{}", "{:.1f}", "{:.2f}", "{:.3f}", "{:.3f}", "{:.3f}", "{:.3f}")
+                         per_it * 1e3, dearest * 1e3, worst, worst_dear, float(np.max(cpu)),
+                         float(np.percentile(cpu, 99)), float(np.max(m["wall"]))))
+    head = ("scenario", "budget", "steps", "max QP it", "capped", "base us", "us/iteration", "dearest us/it",
+            "worst ms (fit)", "worst ms (dearest)", "max CPU ms", "p99 CPU ms", "max wall ms")
+    fmt = ("{}", "{}", "{}", "{}", "{}", "{:.1f}", "{:.2f}", "{:.2f}", "{:.3f}", "{:.3f}", "{:.3f}", "{:.3f}",
+           "{:.3f}")
     if args.markdown:
         print("| " + " | ".join(head) + " |")
         print("|" + "---|" * len(head))

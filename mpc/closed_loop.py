@@ -156,7 +156,7 @@ def build_controller(scn: Scenario) -> tuple[Any, Any, float, str]:
                 weight_slip=cfg.get("weight_slip", 1.0), traction_margin=cfg.get("traction_margin", 0.99),
                 torque_rate_limit=cfg.get("torque_rate_limit"), widths=widths,
                 qp_solver=cfg.get("qp_solver", "qrqp"), iterations=cfg.get("iterations", 1),
-                max_solve_time=cfg.get("max_solve_time"), max_qp_iterations=cfg.get("max_qp_iterations", 50),
+                max_solve_time=cfg.get("max_solve_time"), max_qp_iterations=cfg.get("max_qp_iterations", 40),
             )
             implementation = Implementation.parse(cfg.get("implementation", Implementation.PYTHON.value))
             ctl: Any = TractionMPC(own, scn.vehicle, config)

@@ -81,9 +81,10 @@ class MPCConfig:
         sample: its real-time iterations, warm starts and cold retries
         together never make more. A QP cut by it counts as a failure: the
         shifted previous plan is applied and the sample is counted as
-        ``capped`` (so is a warm start cut at half the budget, which leaves the
-        cold retry the rest). It bounds a sample's time
-        (``benchmarks/RESULTS.md``: the worst case). Default 50.
+        ``capped`` (so is a warm start cut at its quarter of the budget, which
+        leaves the cold retry the rest). It bounds a sample's time
+        (``benchmarks/RESULTS.md``: 40 iterations are under 2 ms of CPU here,
+        and the cold solves seen take 21 at most). Default 40.
     """
 
     horizon: int = 20
@@ -97,7 +98,7 @@ class MPCConfig:
     qp_solver: str = "qrqp"
     iterations: int = 1
     max_solve_time: float | None = None
-    max_qp_iterations: int = 50
+    max_qp_iterations: int = 40
 
     def __post_init__(self) -> None:
         if not (isinstance(self.horizon, int) and 1 <= self.horizon <= 500):
@@ -576,8 +577,12 @@ class _ConicQP:
 
 
 def warm_share(max_qp_iterations: int) -> int:
-    """The QP iterations a warm start may take of a sample's budget: half, so that a stall leaves a cold retry."""
-    return max(1, max_qp_iterations // 2)
+    """The QP iterations a warm start may take of a sample's budget: a quarter, so that a stall leaves a cold retry.
+
+    A warm start that needs more than a few iterations has lost its active
+    set (the brake applied, the road changed): a cold start takes some 20.
+    """
+    return max(1, max_qp_iterations // 4)
 
 
 def qrqp(name: str, structure: ca.Function | dict[str, ca.Sparsity], max_iter: int) -> ca.Function:
