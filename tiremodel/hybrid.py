@@ -48,8 +48,9 @@ import numpy as np
 from .errors import RunInterrupted, ScenarioError, SolverError, TireModelError
 from .fastcall import BufferedFunction
 from .invariants import check_invariants
+from .kernels import Kernel, build_kernels, call_size
 from .machine import EventLog, ModeMachine
-from .modes import TireMode, Transition, public_mode
+from .modes import BrakeState, TireMode, Transition, public_mode
 from .parameters import TireParameters
 from .plants import NO_BREAK, PlantModel
 from .profiles import Basis, Profile
@@ -104,6 +105,10 @@ class SolverOptions:
         Most located crossings in one run (a bound on the work any input can cause).
     max_steps : int
         Most IDAS internal steps in one call.
+    compiled : bool
+        Evaluate the guards and outputs compiled to C (:mod:`tiremodel.kernels`;
+        the library is built once per plant structure and cached on disk) when a
+        C compiler is found; False, or no compiler: CasADi's VM.
     """
 
     reltol: float = 1e-9
@@ -114,6 +119,7 @@ class SolverOptions:
     time_tol: float = 1e-10
     max_events: int = 100000
     max_steps: int = 20000
+    compiled: bool = True
 
     def __post_init__(self) -> None:
         if self.chunk < 1:
@@ -208,13 +214,20 @@ class HybridSimulator:
         ts, Xs, Zs, Us = ca.SX.sym("t"), ca.SX.sym("X", self.nx), ca.SX.sym("Z", 2), ca.SX.sym("U", self.nu)
         self._output_names = list(model.outputs.name_out()) + ["E_stored"]
         Z_rows = model.z_guess(ts, Xs, Us)
-        self._stacked = ca.Function("stacked_outputs", [ts, Xs, Us],
-                                    [ca.vertcat(*model.outputs(ts, Xs, Z_rows, Us), model.stored_energy(Xs))])
+        stacked = ca.Function("stacked_outputs", [ts, Xs, Us],
+                              [ca.vertcat(*model.outputs(ts, Xs, Z_rows, Us), model.stored_energy(Xs))])
         tau, P = ca.SX.sym("tau"), ca.SX.sym("P", 2)  # P: segment time at tau = 0 [s], step length [s]
         ode, alg = model.dae(P[0] + P[1] * tau, Xs, Zs, Us)
         self._dae = {"t": tau, "x": Xs, "z": Zs, "p": P, "u": Us, "ode": P[1] * ode, "alg": alg}
         self._channel = {ch: k for k, ch in enumerate(model.channels)}
         self._buffered: dict[tuple[Any, ...], BufferedFunction] = {}
+        # the functions evaluated at many points (or often): compiled together into one library shared by every
+        # plant of this structure when there is a C compiler (tiremodel.kernels), else on CasADi's VM
+        ode_f = ca.Function("plant_ode", [ts, Xs, Zs, Us], [model.dae(ts, Xs, Zs, Us)[0]])
+        hot: dict[Any, ca.Function] = {"outputs": stacked, "ode": ode_f}
+        self._armed = {(int(m), int(b)): self.machine.armed(int(m), int(b)) for m in TireMode for b in BrakeState}
+        hot.update({armed: self.machine.guard_min(*state) for state, armed in self._armed.items()})
+        self._kernels = build_kernels(f"tiremodel_{model.name.lower()}", hot, compiled=self.options.compiled)
 
     def integrator(self, n: int, calc_ic: bool = False) -> ca.Function:
         """The IDAS integrator over ``n`` equal steps (built on first use, then reused).
@@ -249,15 +262,9 @@ class HybridSimulator:
             f = self._buffered[key] = BufferedFunction(self.integrator(n, calc_ic))
         return f
 
-    def _guard_min(self, n: int, X: np.ndarray) -> BufferedFunction:
-        """The smallest guard armed in the discrete state of ``X``, at ``n`` points (states as columns)."""
-        mode, brake = int(round(X[self.machine.i_mode])), int(round(X[self.machine.i_brake]))
-        key = ("gmin", n, mode, brake)
-        f = self._buffered.get(key)
-        if f is None:
-            mapped = self.machine.guard_min(mode, brake).map(f"guard_min_{n}", "serial", n, [2, 3], [])
-            f = self._buffered[key] = BufferedFunction(mapped)
-        return f
+    def _guard_min(self, X: np.ndarray) -> Kernel:
+        """(n, t, X, U, offsets) -> the smallest guard armed in the discrete state of ``X`` and its rate, at n points."""
+        return self._kernels[self._armed[(int(round(X[self.machine.i_mode])), int(round(X[self.machine.i_brake])))]]
 
     # -- inputs ---------------------------------------------------------------------------
     def _inputs(self, inputs: Mapping[str, Profile], t_abs: float, x: float, held_torque: float | None,
@@ -571,21 +578,16 @@ class HybridSimulator:
                    offsets: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """The smallest guard armed in the discrete state of ``X`` and its rate, at the points (ts, xs).
 
-        Maps are built for few sizes: the last point is repeated up to the next.
         """
-        m = len(ts)
-        size = _call_size(m, up=True)
-        pad = np.full(size - m, m - 1, dtype=int)
-        cols = np.concatenate([np.arange(m), pad])
-        g, rate = self._guard_min(size, X)(ts[cols], xs[:, cols], U, offsets)
-        return g.ravel()[:m].copy(), rate.ravel()[:m].copy()
+        g, rate = self._guard_min(X)(len(ts), ts, xs, U, offsets)
+        return g.ravel(), rate.ravel()
 
     def _equal_steps(self, points: np.ndarray, i: int, pos: float, h: float) -> int:
-        """How many points from ``i`` on one IDAS call takes: ``h`` apart, up to ``chunk``, a size of ``_call_size``."""
+        """How many points from ``i`` on one IDAS call takes: ``h`` apart, up to ``chunk``, a size of ``call_size``."""
         limit = min(self.options.chunk, len(points) - i)
         gaps = np.diff(points[i:i + limit])
         unequal = np.flatnonzero(np.abs(gaps - h) > 1e-9 * h)
-        return _call_size(int(unequal[0]) + 1 if unequal.size else limit)
+        return call_size(int(unequal[0]) + 1 if unequal.size else limit)
 
     def _locate(self, run: _Run, left: tuple[float, np.ndarray, np.ndarray], t_right: float, X_right: np.ndarray,
                 Z_right: np.ndarray, U: np.ndarray) -> tuple[float, np.ndarray]:
@@ -600,10 +602,10 @@ class HybridSimulator:
         """
         tol = self.options.guard_tol
         ta, Xa, Za = left
-        gmin, offsets = self._guard_min(1, Xa), self.machine.offsets(run.log)
+        gmin, offsets = self._guard_min(Xa), self.machine.offsets(run.log)
 
         def f(X: np.ndarray, tau: float) -> float:
-            return float(gmin(tau, X, U, offsets)[0][0, 0]) + tol  # (the rate, its second output, unused)
+            return float(gmin(1, tau, X, U, offsets)[0][0, 0]) + tol  # (the rate, its second output, unused)
 
         def at(tau: float) -> np.ndarray:
             return self._call(run, 1, Xa, Za, U, ta, tau - ta, location=True)[0][:, 0]
@@ -635,10 +637,10 @@ class HybridSimulator:
     def _hermite_root(self, ta: float, Xa: np.ndarray, Za: np.ndarray, tb: float, Xb: np.ndarray, Zb: np.ndarray,
                       U: np.ndarray, f: Callable[[np.ndarray, float], float], fa: float, fb: float) -> float | None:
         """Where the smallest guard crosses on the cubic Hermite interpolant of the states; None if it does not."""
-        ode = self._ode()
+        ode = self._kernels["ode"]
         h = tb - ta
-        da = ode(ta, Xa, Za, U)[0].ravel() * h
-        db = ode(tb, Xb, Zb, U)[0].ravel() * h
+        da = ode(1, ta, Xa, Za, U)[0].ravel() * h
+        db = ode(1, tb, Xb, Zb, U)[0].ravel() * h
 
         def state(s: float) -> np.ndarray:  # s in [0, 1]
             h00, h10, h01, h11 = 2 * s**3 - 3 * s**2 + 1, s**3 - 2 * s**2 + s, -2 * s**3 + 3 * s**2, s**3 - s**2
@@ -649,15 +651,6 @@ class HybridSimulator:
         s, _, converged = illinois(lambda s: (f(state(s), ta + s * h), None), 0.0, fa, 1.0, fb, None,
                                    0.1 * self.options.time_tol / h, clamp=1e-3)
         return ta + s * h if converged else None
-
-    def _ode(self) -> BufferedFunction:
-        key: tuple[Any, ...] = ("ode",)
-        f = self._buffered.get(key)
-        if f is None:
-            ts, Xs, Zs, Us = (ca.SX.sym(n, k) for n, k in (("t", 1), ("X", self.nx), ("Z", 2), ("U", self.nu)))
-            f = self._buffered[key] = BufferedFunction(
-                ca.Function("plant_ode", [ts, Xs, Zs, Us], [self.model.dae(ts, Xs, Zs, Us)[0]]))
-        return f
 
     def _illinois(self, run: _Run, left: tuple[float, np.ndarray, np.ndarray], a: tuple[float, float],
                   b: tuple[float, float, np.ndarray], U: np.ndarray,
@@ -739,28 +732,12 @@ class HybridSimulator:
         m["a_x"] = info["a_x"]
         return m
 
-    def _output_block(self) -> BufferedFunction:
-        """Every output and the stored energy on ``_BLOCK`` rows."""
-        key = ("outputs", _BLOCK)
-        f = self._buffered.get(key)
-        if f is None:
-            f = self._buffered[key] = BufferedFunction(self._stacked.map(_BLOCK, "serial"))
-        return f
-
     def _result(self, run: _Run, success: bool, message: str) -> SimulationResult:
         n = run.row
         names = self.model.state_names
         Xo, Uo, To = run.Xo[:, :n], run.Uo[:, :n], run.To[:n]
         sig: dict[str, np.ndarray] = {"t": np.asarray(run.grid[:n], dtype=float)}
-        table = np.zeros((len(self._output_names), n))
-        block = self._output_block()
-        views = [block.arg(i) for i in range(3)]
-        for a in range(0, n, _BLOCK):
-            b = min(n, a + _BLOCK)
-            for view, arr in zip(views, (To[None, :], Xo, Uo)):
-                view[:, : b - a] = arr[:, a:b]
-                view[:, b - a:] = arr[:, b - 1:b]  # a short last block repeats its last row
-            table[:, a:b] = block.evaluate()[0][:, : b - a]
+        table = self._kernels["outputs"](n, To, Xo, Uo)[0] if n else np.zeros((len(self._output_names), 0))
         vals = dict(zip(self._output_names, table))
         stored = vals.pop("E_stored")
         sig.update(vals)
@@ -829,29 +806,12 @@ def illinois(evaluate: Callable[[float], tuple[float, Any]], a: float, fa: float
     return b, payload, b - a <= width
 
 
-def _call_size(n: int, up: bool = False) -> int:
-    """``n`` rounded to one of few sizes (1..16, then 2**k and 1.5 * 2**k), down or ``up``.
-
-    Integrators and mapped functions are built once per size, so a run that
-    splits its stretches at many different points builds some 40 of each at most.
-    """
-    if n <= 16:
-        return n
-    p = 1 << (n.bit_length() - 1)
-    sizes = (p, p * 3 // 2, 2 * p)
-    return min(s for s in sizes if s >= n) if up else max(s for s in sizes if s <= n)
-
-
 def _round_significant(values: np.ndarray, digits: int = 12) -> np.ndarray:
     """``values`` to ``digits`` significant digits, as the nearest floats (0.3, not 0.30000000000000004)."""
     mag = np.floor(np.log10(np.maximum(np.abs(values), 1e-300)))
     decimals = np.clip(digits - 1 - mag, 0, 22)
     scale = 10.0 ** decimals
     return np.where(values == 0, 0.0, np.round(values * scale) / scale)
-
-
-_BLOCK = 1024
-"""Output rows evaluated per call of the mapped output function."""
 
 
 def _is_sample(t: float, sample_time: float | None) -> bool:

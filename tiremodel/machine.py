@@ -115,7 +115,7 @@ class ModeMachine:
         # the smallest armed guard of each discrete state: only its own indicators are computed
         offset = ca.SX.sym("offset", len(self.specs))  # 1e30 disarms a guard for a segment
         self._min_parts = (t, X, U, offset, q, scales)
-        self._min: dict[tuple[int, int], ca.Function] = {}
+        self._min: dict[tuple[int, ...], ca.Function] = {}
         self.names = tuple(s.name for s in self.specs)
         self._info, self._info_names = BufferedFunction(model.info), model.info.name_out()
         self._guards = BufferedFunction(self.guards)
@@ -156,28 +156,33 @@ class ModeMachine:
         """The guard vector at one state."""
         return self._guards(t, X, U)[0].ravel().copy()
 
+    def armed(self, mode: int, brake: int) -> tuple[int, ...]:
+        """Positions (in :attr:`specs`) of the guards armed in the discrete state (mode, brake)."""
+        return tuple(i for i, s in enumerate(self.specs) if armed_in(s, mode, brake))
+
     def guard_min(self, mode: int, brake: int) -> ca.Function:
         """(t, X, U, offset) -> the smallest guard armed in (mode, brake), each plus its offset, and its rate.
 
         The rate d/dt [1/s] is the smallest guard's along the DAE in this mode
         (the algebraic states in closed form): the engine uses it to see a
         guard that dips below zero and back between two detection points.
+        Discrete states that arm the same guards share one function (the
+        indicators read the mode from X).
         """
-        f = self._min.get((mode, brake))
+        armed = self.armed(mode, brake)
+        f = self._min.get(armed)
         if f is None:
             t, X, U, offset, q, scales = self._min_parts
             Z = self.model.z_guess(t, X, U)
             xdot = self.model.dae(t, X, Z, U)[0]
             best, rate = ca.SX(1.0), ca.SX(0.0)
-            for i, s in enumerate(self.specs):
-                if not armed_in(s, mode, brake):
-                    continue
-                g = s.indicator(q, scales) + offset[i]
+            for i in armed:
+                g = self.specs[i].indicator(q, scales) + offset[i]
                 g_rate = ca.jacobian(g, t) + ca.jtimes(g, X, xdot)
                 smaller = g < best
                 best, rate = ca.if_else(smaller, g, best), ca.if_else(smaller, g_rate, rate)
-            f = self._min[(mode, brake)] = ca.Function(
-                f"guard_min_m{mode}_b{brake}".replace("-", "n"), [t, X, U, offset], [best, rate],
+            f = self._min[armed] = ca.Function(
+                "guard_min_" + "_".join(map(str, armed)), [t, X, U, offset], [best, rate],
                 ["t", "X", "U", "offset"], ["g_min", "rate"])
         return f
 

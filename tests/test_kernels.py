@@ -1,0 +1,117 @@
+"""The compiled kernels (tiremodel.kernels): the same numbers as CasADi's VM, one library per plant structure,
+and a run that still works without a C compiler."""
+
+from __future__ import annotations
+
+import shutil
+from pathlib import Path
+
+import casadi as ca
+import numpy as np
+import pytest
+
+from quarter_car import TRACTION, VEHICLE
+from tiremodel import Profile, QuarterCar, Tire, TireParameters, VehicleParameters
+from tiremodel.hybrid import HybridSimulator, InitialState, SolverOptions
+from tiremodel.kernels import CompiledKernel, VMKernel, build_kernels, lift_constants
+from tiremodel.modes import BrakeState, TireMode
+
+HAVE_CC = shutil.which("cc") is not None
+needs_cc = pytest.mark.skipif(not HAVE_CC, reason="no C compiler")
+
+
+def _plant(mu_s: float = 0.9, mu_k: float = 0.7, mass: float = 400.0) -> tuple[QuarterCar, TireParameters]:
+    params = TireParameters(static_friction_coefficient=mu_s, kinetic_friction_coefficient=mu_k,
+                            initial_traction_state=TRACTION, enable_resistance=True)
+    return QuarterCar(Tire(params), VehicleParameters(mass=mass, wheel_inertia=1.2, drag_area=0.5)), params
+
+
+def _points(n: int, nx: int, mode: int, brake: int, i_mode: int, i_brake: int) -> np.ndarray:
+    rng = np.random.default_rng(7)
+    X = np.asfortranarray(rng.uniform(-30.0, 30.0, (nx, n)))
+    X[i_mode], X[i_brake] = mode, brake
+    return X
+
+
+def test_lifted_function_equals_the_original_and_names_no_parameter_value() -> None:
+    x = ca.SX.sym("x", 2)
+    f = ca.Function("f", [x], [ca.if_else(x[0] > 0.3, 2.5 * ca.sin(x[1]) + 1e3, ca.fmax(x[0], -1.25)), x[0] * 3.5])
+    g, c = lift_constants(f)
+    assert sorted(c.tolist()) == sorted([0.3, 2.5, 1e3, -1.25, 3.5])
+    for point in ([1.0, 2.0], [-3.0, 0.5], [0.3, -1.0]):
+        assert [float(v) for v in g(point, c)] == [float(v) for v in f(point)]
+    h, _ = lift_constants(ca.Function("f", [x], [ca.if_else(x[0] > 0.7, 1.5 * ca.sin(x[1]) + 9.0,
+                                                            ca.fmax(x[0], -2.0)), x[0] * 0.5]))
+    code = ca.CodeGenerator("a.c")
+    code.add(g)
+    other = ca.CodeGenerator("a.c")
+    other.add(h)
+    assert code.dump() == other.dump()  # only the values differ: the same C
+
+
+@needs_cc
+@pytest.mark.parametrize("mode", [int(m) for m in TireMode])
+@pytest.mark.parametrize("brake", [int(b) for b in BrakeState])
+def test_compiled_guards_equal_the_vm(mode: int, brake: int) -> None:
+    plant, params = _plant()
+    sim = HybridSimulator(plant.build(), params)
+    f = sim.machine.guard_min(mode, brake)
+    compiled = build_kernels("test_guards", {"g": f})["g"]
+    vm = build_kernels("test_guards", {"g": f}, compiled=False)["g"]
+    assert isinstance(compiled, CompiledKernel) and isinstance(vm, VMKernel)
+    n = 37
+    X = _points(n, sim.nx, mode, brake, sim.machine.i_mode, sim.machine.i_brake)
+    t = np.linspace(0.0, 1.0, n)
+    U = np.array([300.0, 50.0, 3900.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1e30, -1e30])
+    offsets = np.zeros(len(sim.machine.specs))
+    for a, b in zip(compiled(n, t, X, U, offsets), vm(n, t, X, U, offsets)):
+        np.testing.assert_allclose(a, b, rtol=1e-13, atol=1e-13)
+    # one point at a time gives the same as the batch
+    one = compiled(1, t[5], X[:, 5], U, offsets)
+    np.testing.assert_allclose(one[0][0, 0], compiled(n, t, X, U, offsets)[0][0, 5], rtol=1e-15)
+
+
+@needs_cc
+def test_plants_that_differ_only_in_values_share_one_library() -> None:
+    libraries = set()
+    for mu_s, mu_k, mass in ((0.9, 0.7, 400.0), (0.3, 0.2, 1234.5), (1.1, 1.05, 80.0)):
+        plant, params = _plant(mu_s, mu_k, mass)
+        sim = HybridSimulator(plant.build(), params)
+        kernel = sim._kernels["outputs"]
+        assert isinstance(kernel, CompiledKernel)
+        libraries.add(kernel.library)
+    assert len(libraries) == 1
+
+
+def test_kernel_refuses_an_argument_of_the_wrong_size() -> None:
+    x = ca.SX.sym("x", 2)
+    k = build_kernels("test_size", {"f": ca.Function("f_size", [x], [x * 2.0])})["f"]
+    with pytest.raises(ValueError, match="argument 0 has 3 values"):
+        k(2, np.zeros(3))
+
+
+def _run(sim: HybridSimulator):
+    torque = Profile((0.0, 0.5, 1.0, 1.2), (0.0, 2500.0, 2500.0, -3000.0))
+    return sim.run(InitialState(15.0), {"T": torque, "N": Profile.constant(VEHICLE.mass * 9.80665)},
+                   t_end=2.0, dt_out=1e-3)
+
+
+@pytest.mark.parametrize("how", ["no compiler on PATH", "compiled=False"])
+def test_a_run_without_a_compiler_is_the_compiled_run(how: str, monkeypatch: pytest.MonkeyPatch,
+                                                       tmp_path: Path) -> None:
+    plant, params = _plant()
+    model = plant.build()
+    reference = _run(HybridSimulator(model, params))
+    if how == "no compiler on PATH":
+        monkeypatch.setenv("CC", str(tmp_path / "no-such-cc"))
+        monkeypatch.setenv("TIREMODEL_CACHE_DIR", str(tmp_path / "empty-cache"))
+        sim = HybridSimulator(model, params)
+    else:
+        sim = HybridSimulator(model, params, SolverOptions(compiled=False))
+    assert all(isinstance(k, VMKernel) for k in sim._kernels.values())
+    res = _run(sim)
+    assert len(res.mode_changes) == len(reference.mode_changes) >= 2  # breakaway and a slip reversal
+    np.testing.assert_array_equal(res.t, reference.t)
+    np.testing.assert_array_equal(res.mode, reference.mode)
+    for name in ("V_x", "Omega", "F_x", "E_stored"):
+        np.testing.assert_allclose(getattr(res, name), getattr(reference, name), rtol=1e-12, atol=1e-9)
