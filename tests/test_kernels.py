@@ -13,6 +13,7 @@ import pytest
 from quarter_car import TRACTION, VEHICLE
 from tiremodel import Profile, QuarterCar, Tire, TireParameters, VehicleParameters
 from tiremodel.hybrid import HybridSimulator, InitialState, SolverOptions
+from tiremodel import kernels
 from tiremodel.kernels import CompiledKernel, VMKernel, build_kernels, lift_constants
 from tiremodel.modes import BrakeState, TireMode
 
@@ -56,7 +57,7 @@ def test_compiled_guards_equal_the_vm(mode: int, brake: int) -> None:
     plant, params = _plant()
     sim = HybridSimulator(plant.build(), params)
     f = sim.machine.guard_min(mode, brake)
-    compiled = build_kernels("test_guards", {"g": f})["g"]
+    compiled = build_kernels("test_guards", {"g": f}, build_after=1)["g"]
     vm = build_kernels("test_guards", {"g": f}, compiled=False)["g"]
     assert isinstance(compiled, CompiledKernel) and isinstance(vm, VMKernel)
     n = 37
@@ -72,20 +73,24 @@ def test_compiled_guards_equal_the_vm(mode: int, brake: int) -> None:
 
 
 @needs_cc
-def test_plants_that_differ_only_in_values_share_one_library() -> None:
-    libraries = set()
-    for mu_s, mu_k, mass in ((0.9, 0.7, 400.0), (0.3, 0.2, 1234.5), (1.1, 1.05, 80.0)):
+def test_a_structure_is_compiled_when_used_again_and_values_share_its_library(
+        monkeypatch: pytest.MonkeyPatch, tmp_path: Path) -> None:
+    monkeypatch.setenv("TIREMODEL_CACHE_DIR", str(tmp_path))
+    kinds, libraries = [], set()
+    for mu_s, mu_k, mass in ((0.9, 0.7, 400.0), (0.3, 0.2, 1234.5), (1.1, 1.05, 80.0), (0.5, 0.45, 1000.0)):
         plant, params = _plant(mu_s, mu_k, mass)
-        sim = HybridSimulator(plant.build(), params)
-        kernel = sim._kernels["outputs"]
-        assert isinstance(kernel, CompiledKernel)
-        libraries.add(kernel.library)
-    assert len(libraries) == 1
+        kernel = HybridSimulator(plant.build(), params)._kernels["outputs"]
+        kinds.append(type(kernel))
+        if isinstance(kernel, CompiledKernel):
+            libraries.add(kernel.library)
+    # the first plant of the structure runs on the VM, the second compiles it, the others load it
+    assert kinds == [VMKernel, CompiledKernel, CompiledKernel, CompiledKernel]
+    assert len(libraries) == 1 and len(list(tmp_path.glob("*/*.so"))) == 1
 
 
 def test_kernel_refuses_an_argument_of_the_wrong_size() -> None:
     x = ca.SX.sym("x", 2)
-    k = build_kernels("test_size", {"f": ca.Function("f_size", [x], [x * 2.0])})["f"]
+    k = build_kernels("test_size", {"f": ca.Function("f_size", [x], [x * 2.0])}, build_after=1)["f"]
     with pytest.raises(ValueError, match="argument 0 has 3 values"):
         k(2, np.zeros(3))
 
@@ -101,7 +106,12 @@ def test_a_run_without_a_compiler_is_the_compiled_run(how: str, monkeypatch: pyt
                                                        tmp_path: Path) -> None:
     plant, params = _plant()
     model = plant.build()
-    reference = _run(HybridSimulator(model, params))
+    with monkeypatch.context() as m:
+        m.setattr(kernels, "BUILD_AFTER", 1)
+        compiled = HybridSimulator(model, params)
+    if HAVE_CC:
+        assert all(isinstance(k, CompiledKernel) for k in compiled._kernels.values())
+    reference = _run(compiled)
     if how == "no compiler on PATH":
         monkeypatch.setenv("CC", str(tmp_path / "no-such-cc"))
         monkeypatch.setenv("TIREMODEL_CACHE_DIR", str(tmp_path / "empty-cache"))

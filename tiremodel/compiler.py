@@ -28,7 +28,8 @@ import casadi as ca
 
 from .errors import TireModelError
 
-__all__ = ["CompilerError", "CompiledLibrary", "cache_dir", "compile_library", "compile_source", "generate_c"]
+__all__ = ["CompilerError", "DeferredBuild", "CompiledLibrary", "cache_dir", "compile_library", "compile_source",
+           "generate_c"]
 
 FLAGS: tuple[str, ...] = ("-O2", "-ffp-contract=off", "-fPIC", "-shared")
 """The compiler flags of every library (plus ``-lm``): no fused multiply-add, so that compiled code rounds as
@@ -37,6 +38,10 @@ CasADi's virtual machine does."""
 
 class CompilerError(TireModelError, RuntimeError):
     """No C compiler, or the generated code did not compile; the message names the compiler and its first error."""
+
+
+class DeferredBuild(CompilerError):
+    """The library is not in the cache, and its code has been asked for fewer times than ``build_after``."""
 
 
 @dataclass(frozen=True)
@@ -94,7 +99,7 @@ def generate_c(functions: Sequence[ca.Function], name: str, directory: Path, *, 
 
 
 def compile_library(name: str, functions: Sequence[ca.Function], *, extra_sources: Sequence[str] = (),
-                    extra_flags: Sequence[str] = ()) -> CompiledLibrary:
+                    extra_flags: Sequence[str] = (), build_after: int = 1) -> CompiledLibrary:
     """The shared library of ``functions`` (and C sources ``extra_sources``, given as text), from the cache or built.
 
     Parameters
@@ -107,19 +112,24 @@ def compile_library(name: str, functions: Sequence[ca.Function], *, extra_source
         Further C translation units, as text, compiled into the same library.
     extra_flags : sequence of str
         Compiler flags beyond :data:`FLAGS`.
+    build_after : int
+        Compile only at the ``build_after``-th time this code is asked for on
+        this machine (counted in the cache directory); before that,
+        :class:`DeferredBuild`. 1 (the default): compile at once. A caller
+        with a fallback uses 2 to compile only code that is used again.
 
     Raises
     ------
     CompilerError
-        No compiler, or compilation failed.
+        No compiler, or compilation failed (:class:`DeferredBuild`: not yet).
     """
     with tempfile.TemporaryDirectory(prefix="tiremodel-gen-") as tmp:
         code = generate_c(functions, name, Path(tmp)).read_text()
-    return compile_source(name, code, extra_sources=extra_sources, extra_flags=extra_flags)
+    return compile_source(name, code, extra_sources=extra_sources, extra_flags=extra_flags, build_after=build_after)
 
 
 def compile_source(name: str, code: str, *, extra_sources: Sequence[str] = (),
-                   extra_flags: Sequence[str] = ()) -> CompiledLibrary:
+                   extra_flags: Sequence[str] = (), build_after: int = 1) -> CompiledLibrary:
     """The shared library of the C source ``code`` (and ``extra_sources``), from the cache or built.
 
     The parameters and errors are :func:`compile_library`'s; ``code`` is one
@@ -136,6 +146,11 @@ def compile_source(name: str, code: str, *, extra_sources: Sequence[str] = (),
         return CompiledLibrary(lib, source, digest, compiled=False)
     try:
         where.mkdir(parents=True, exist_ok=True)
+        if build_after > 1:
+            with open(where / "asked", "a") as asked:  # one line per time asked (appends are atomic)
+                asked.write("asked\n")
+            if len((where / "asked").read_text().splitlines()) < build_after:
+                raise DeferredBuild(f"{name}: not built until its code is asked for {build_after} times")
     except OSError as exc:
         raise CompilerError(f"cache directory {where}: {exc.strerror}") from None
     sources = [source]

@@ -106,9 +106,11 @@ class SolverOptions:
     max_steps : int
         Most IDAS internal steps in one call.
     compiled : bool
-        Evaluate the guards and outputs compiled to C (:mod:`tiremodel.kernels`;
-        the library is built once per plant structure and cached on disk) when a
-        C compiler is found; False, or no compiler: CasADi's VM.
+        Evaluate the guards, their rates and the outputs compiled to C
+        (:mod:`tiremodel.kernels`: one library per plant structure, cached on
+        disk, built the second time a simulator of that structure is made on
+        this machine) when a C compiler is found; False, no compiler, or the
+        first simulator of a structure: CasADi's VM (the same numbers).
     """
 
     reltol: float = 1e-9

@@ -271,29 +271,40 @@ def call_size(n: int, up: bool = False) -> int:
     return min(s for s in sizes if s >= n) if up else max(s for s in sizes if s <= n)
 
 
-def build_kernels(name: str, functions: Mapping[K, ca.Function], compiled: bool = True) -> dict[K, Kernel]:
+BUILD_AFTER = 2
+"""A plant structure is compiled the second time a simulator of it is built on this machine (the first one
+runs on CasADi's VM): a test suite of hundreds of one-off structures compiles none of them, a sweep or a
+repeated scenario compiles its structure once."""
+
+
+def build_kernels(name: str, functions: Mapping[K, ca.Function], compiled: bool = True,
+                  build_after: int | None = None) -> dict[K, Kernel]:
     """Kernels of ``functions`` (keyed as given), compiled into one cached library when possible.
 
     Parameters
     ----------
     name : str
         Base name of the library (a C identifier).
-    functions : mapping of str to casadi.Function
+    functions : mapping to casadi.Function
         SX functions with dense inputs and outputs; each function's name must be unique.
     compiled : bool
         False: always CasADi's VM.
+    build_after : int, optional
+        Compile at the ``build_after``-th time these functions (their code)
+        are asked for on this machine (:func:`tiremodel.compiler.compile_library`);
+        1: at once; default :data:`BUILD_AFTER`.
 
-    Without a C compiler, or when compilation fails, the kernels run on CasADi's VM.
+    Without a C compiler, when compilation fails or is deferred, the kernels run on CasADi's VM.
     """
     if compiled:
         try:
             lifted = {key: lift_constants(f) for key, f in functions.items()}
             names = [g.name() for g, _ in lifted.values()]
             lib = compile_library(name, [g for g, _ in lifted.values()],
+                                  build_after=BUILD_AFTER if build_after is None else build_after,
                                   extra_sources=["".join(batch_driver(n) for n in names)])
             cdll = ctypes.CDLL(str(lib.path))
             return {key: CompiledKernel(functions[key], lib.path, cdll, c) for key, (g, c) in lifted.items()}
         except (CompilerError, ValueError, OSError):
             pass
     return {key: VMKernel(f) for key, f in functions.items()}
-
