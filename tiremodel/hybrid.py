@@ -231,15 +231,18 @@ class HybridSimulator:
         hot.update({armed: self.machine.guard_min(*state) for state, armed in self._armed.items()})
         self._kernels = build_kernels(f"tiremodel_{model.name.lower()}", hot, compiled=self.options.compiled)
 
-    def integrator(self, n: int, calc_ic: bool = False) -> ca.Function:
+    def integrator(self, n: int, calc_ic: bool = False, narrow: int = 0) -> ca.Function:
         """The IDAS integrator over ``n`` equal steps (built on first use, then reused).
+
+        ``narrow = k > 0``: two points instead, at 1 - 2**-k and 1 of the step
+        (the two sides of a bracket around a crossing, in one call).
 
         ``calc_ic``: IDAS computes consistent initial derivatives (IDACalcIC)
         first; without it (the default) IDAS starts from the given z (the
         mode's closed form, consistent) and zero derivatives, with a first step
         of 1e-7 of a step.
         """
-        F = self._integrators.get((n, calc_ic))
+        F = self._integrators.get((n, calc_ic, narrow))
         if F is None:
             opts: dict[str, Any] = {
                 "reltol": self.options.reltol,
@@ -251,17 +254,18 @@ class HybridSimulator:
             }
             if not calc_ic:  # from z0 and zero derivatives: a first step small enough to pass the error test
                 opts["step0"] = 1e-7
-            name = f"tire_idas_{n}" + ("" if calc_ic else "_given_ic")
-            F = ca.integrator(name, "idas", self._dae, 0.0, [float(k) for k in range(1, n + 1)], opts)
-            self._integrators[(n, calc_ic)] = F
+            grid = [1.0 - 2.0**-narrow, 1.0] if narrow else [float(k) for k in range(1, n + 1)]
+            name = (f"tire_idas_bracket{narrow}" if narrow else f"tire_idas_{n}") + ("" if calc_ic else "_given_ic")
+            F = ca.integrator(name, "idas", self._dae, 0.0, grid, opts)
+            self._integrators[(n, calc_ic, narrow)] = F
         return F
 
-    def stepper(self, n: int, calc_ic: bool = False) -> Callable[..., list[np.ndarray]]:
-        """The integrator over ``n`` steps as a buffered call: (x0, z0, p, u tiled, ...) -> [xf, zf, ...]."""
-        key = ("idas", n, calc_ic)
+    def stepper(self, n: int, calc_ic: bool = False, narrow: int = 0) -> Callable[..., list[np.ndarray]]:
+        """The integrator as a buffered call: (x0, z0, p, u tiled, ...) -> [xf, zf, ...] (see :meth:`integrator`)."""
+        key = ("idas", n, calc_ic, narrow)
         f = self._buffered.get(key)
         if f is None:
-            f = self._buffered[key] = BufferedFunction(self.integrator(n, calc_ic))
+            f = self._buffered[key] = BufferedFunction(self.integrator(n, calc_ic, narrow))
         return f
 
     def _guard_min(self, X: np.ndarray) -> Kernel:
@@ -597,8 +601,8 @@ class HybridSimulator:
 
         The crossing is first estimated on the cubic Hermite interpolant of the
         states at the two points (their derivatives from the DAE), then
-        bracketed by two IDAS integrations from the left point a hair either
-        side of the estimate. When the interpolant misjudges it, regula falsi
+        bracketed by one IDAS integration from the left point with an output a
+        hair either side of the estimate. When the interpolant misjudges it, regula falsi
         (Illinois) on IDAS's solution finds it in what is left of the bracket.
         Either way the state returned has crossed.
         """
@@ -609,9 +613,6 @@ class HybridSimulator:
         def f(X: np.ndarray, tau: float) -> float:
             return float(gmin(1, tau, X, U, offsets)[0][0, 0]) + tol  # (the rate, its second output, unused)
 
-        def at(tau: float) -> np.ndarray:
-            return self._call(run, 1, Xa, Za, U, ta, tau - ta, location=True)[0][:, 0]
-
         fa = f(Xa, ta)
         if fa < 0:  # the left point has crossed already (only at a restart on an input jump): it is the event
             return ta, Xa
@@ -619,22 +620,40 @@ class HybridSimulator:
         width = tb - ta
         t_est = self._hermite_root(ta, Xa, Za, tb, X_right, Z_right, U, f, fa, fb)
         if t_est is not None:
+            # a bracket [t_lo, t_hi] of width delta..2*delta about the estimate, both ends from one IDAS call
             delta = max(self.options.time_tol * max(1.0, abs(run.log.t_segment + tb)), 1e-7 * width)
-            t_lo, t_hi = max(ta, t_est - delta), min(tb, t_est + delta)
-            X_hi = at(t_hi) if t_hi < tb else X_right
+            t_hi = min(tb, t_est + delta)
+            narrow = max(1, math.ceil(math.log2((t_hi - ta) / (2 * delta))))
+            t_lo = t_hi - (t_hi - ta) * 2.0**-narrow
+            X_lo, X_hi = self._bracket(run, Xa, Za, U, ta, t_hi, narrow)
             f_hi = f(X_hi, t_hi)
             if f_hi < 0:
-                tb, fb, Xb = t_hi, f_hi, X_hi
-                if t_lo <= ta:
-                    return tb, Xb
-                f_lo = f(at(t_lo), t_lo)
+                f_lo = f(X_lo, t_lo)
                 if f_lo >= 0:
-                    return tb, Xb
-                tb, fb = t_lo, f_lo  # crossed earlier than the interpolant said
-                Xb = at(t_lo)
+                    return t_hi, X_hi
+                tb, fb, Xb = t_lo, f_lo, X_lo  # crossed earlier than the interpolant said
             else:
                 ta, fa = t_hi, f_hi
         return self._illinois(run, left, (ta, fa), (tb, fb, Xb), U, f)
+
+    def _bracket(self, run: _Run, X: np.ndarray, Z: np.ndarray, U: np.ndarray, ta: float, tb: float,
+                 narrow: int) -> tuple[np.ndarray, np.ndarray]:
+        """The states at tb - (tb - ta) * 2**-narrow and at tb, integrating from (ta, X, Z) in one IDAS call.
+
+        When that call fails, each is integrated on its own (:meth:`_call`, with its retries).
+        """
+        built = len(self._integrators)
+        try:
+            out = self.stepper(2, False, narrow)(X, Z, (ta, tb - ta), np.tile(U, 2))
+            run.stats["location_calls"] += 1
+            return out[0][:, 0].copy(), out[0][:, 1].copy()
+        except RuntimeError:
+            run.stats["failed_calls"] += 1
+        finally:
+            run.stats["integrators_built"] += len(self._integrators) - built
+        t_lo = tb - (tb - ta) * 2.0**-narrow
+        return (self._call(run, 1, X, Z, U, ta, t_lo - ta, location=True)[0][:, 0],
+                self._call(run, 1, X, Z, U, ta, tb - ta, location=True)[0][:, 0])
 
     def _hermite_root(self, ta: float, Xa: np.ndarray, Za: np.ndarray, tb: float, Xb: np.ndarray, Zb: np.ndarray,
                       U: np.ndarray, f: Callable[[np.ndarray, float], float], fa: float, fb: float) -> float | None:
