@@ -209,7 +209,7 @@ class HybridSimulator:
         self.machine = ModeMachine(model, params, self.options.guard_tol)
         self.nx = len(model.state_names)
         self.nu = model.n_inputs
-        self._integrators: dict[tuple[int, bool], ca.Function] = {}
+        self._integrators: dict[tuple[int, bool, int], ca.Function] = {}
         # every output and the stored energy stacked in one matrix, evaluated on all rows at once; the
         # algebraic states of a row are its closed form (F_x and T of the mode), exact where IDAS's z is
         # only as good as its last Newton iteration
