@@ -115,7 +115,7 @@ class SolverOptions:
 
     reltol: float = 1e-9
     abstol_scale: float = 1.0
-    chunk: int = 4096
+    chunk: int = 16384
     check_step: float = 1e-2
     guard_tol: float = 1e-9
     time_tol: float = 1e-10
@@ -505,8 +505,8 @@ class HybridSimulator:
                 run.store(X[:, None], U, np.array([pos]), np.flatnonzero(is_row[i:i + 1]))
                 i += 1
                 continue
-            n = self._equal_steps(points, i, pos, h)
-            xs, zs = self._call(run, n, X, Z, U, pos, h)
+            xs, zs = self._stretch(run, self._equal_steps(points, i, pos, h), X, Z, U, pos, h)
+            n = xs.shape[1]
             taus = pos + h * np.arange(1, n + 1)
             taus[-1] = points[i + n - 1]
             j, right = self._first_crossed(run, (pos, X, Z), U, taus, xs, zs, self.machine.offsets(log))
@@ -589,11 +589,35 @@ class HybridSimulator:
         return g.ravel(), rate.ravel()
 
     def _equal_steps(self, points: np.ndarray, i: int, pos: float, h: float) -> int:
-        """How many points from ``i`` on one IDAS call takes: ``h`` apart, up to ``chunk``, a size of ``call_size``."""
+        """How many points from ``i`` on are ``h`` apart (up to ``chunk``): what one IDAS call can take."""
         limit = min(self.options.chunk, len(points) - i)
         gaps = np.diff(points[i:i + limit])
         unequal = np.flatnonzero(np.abs(gaps - h) > 1e-9 * h)
-        return call_size(int(unequal[0]) + 1 if unequal.size else limit)
+        return int(unequal[0]) + 1 if unequal.size else limit
+
+    def _stretch(self, run: _Run, m: int, X: np.ndarray, Z: np.ndarray, U: np.ndarray, pos: float,
+                 h: float) -> tuple[np.ndarray, np.ndarray]:
+        """X and Z at up to ``m`` steps of ``h`` from ``pos``, in one IDAS call (as columns).
+
+        Integrators are built for few sizes (:func:`~tiremodel.kernels.call_size`),
+        so the call is made over the next size up and the steps past ``m`` are
+        dropped (at most an eighth more, on the current inputs' piece: one
+        call instead of several restarts). If that call fails, the steps past
+        ``m`` may be why: it is made again over the size down (with the
+        retries of :meth:`_call`), which may return fewer than ``m`` steps.
+        """
+        n = call_size(m, up=True)
+        if n > m:
+            built = len(self._integrators)
+            try:
+                out = self.stepper(n)(X, Z, (pos, h), np.tile(U, n))
+                run.stats["integrator_calls"] += 1
+                return out[0][:, :m].copy(), out[1][:, :m].copy()
+            except RuntimeError:
+                run.stats["failed_calls"] += 1
+            finally:
+                run.stats["integrators_built"] += len(self._integrators) - built
+        return self._call(run, call_size(m), X, Z, U, pos, h)
 
     def _locate(self, run: _Run, left: tuple[float, np.ndarray, np.ndarray], t_right: float, X_right: np.ndarray,
                 Z_right: np.ndarray, U: np.ndarray) -> tuple[float, np.ndarray]:

@@ -258,17 +258,15 @@ def _per_point(a: np.ndarray, numel: int, n: int, name: str, i: int) -> bool:
 
 
 def call_size(n: int, up: bool = False) -> int:
-    """``n`` rounded to one of few sizes (1..16, then 2**k and 1.5 * 2**k), down or ``up``.
+    """``n`` rounded to one of few sizes, down or ``up``: 1..16, then 8 sizes an octave (16, 18, 20, .. 30, 32, 36, ..).
 
-    Mapped functions (and the simulator's integrators) are built once per size,
-    so a run that splits its work at many different points builds some 40 of
-    each at most.
+    Mapped functions (and the simulator's integrators) are built once per
+    size; a size up is at most an eighth larger.
     """
     if n <= 16:
         return n
-    p = 1 << (n.bit_length() - 1)
-    sizes = (p, p * 3 // 2, 2 * p)
-    return min(s for s in sizes if s >= n) if up else max(s for s in sizes if s <= n)
+    q = 1 << (n.bit_length() - 4)  # n has 4 significant bits in steps of q
+    return -(-n // q) * q if up else n // q * q
 
 
 BUILD_AFTER = 2
