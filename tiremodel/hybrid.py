@@ -558,19 +558,27 @@ class HybridSimulator:
         """
         n, tol = len(taus), self.options.guard_tol
         t0, X0, Z0 = start
-        ts = np.concatenate([[t0], taus])
-        g, rate = self._guards_at(start[1], U, ts, np.column_stack([X0, xs]), offsets)
+        ts = np.empty(n + 1)
+        ts[0], ts[1:] = t0, taus
+        points = np.empty((self.nx, n + 1), order="F")
+        points[:, 0], points[:, 1:] = X0, xs
+        g, rate = self._guards_at(X0, U, ts, points, offsets)
         crossed = np.flatnonzero(g[1:] < -tol)
         j_cross = int(crossed[0]) if crossed.size else n
-        # the interpolant on every interval up to the first crossing, at a few interior points
-        k = np.arange(min(j_cross, n))
+        # the interpolant on the intervals up to the first crossing, at a few interior points; only where it can
+        # dip at all: on [0, 1] it stays above min(g_a, g_b) - 4/27 * (|m_a| + |m_b|) (m = h * rate)
+        h = np.diff(ts[: j_cross + 1])
+        m = np.abs(rate[: j_cross + 1])
+        low = np.minimum(g[:j_cross], g[1: j_cross + 1]) - (4 / 27) * h * (m[:-1] + m[1:])
+        k = np.flatnonzero(low < -tol)
         if k.size:
-            h = ts[k + 1] - ts[k]
-            s = np.linspace(0.0, 1.0, 10)[1:-1, None]
-            cubic = ((2 * s**3 - 3 * s**2 + 1) * g[k] + (s**3 - 2 * s**2 + s) * h * rate[k]
-                     + (-2 * s**3 + 3 * s**2) * g[k + 1] + (s**3 - s**2) * h * rate[k + 1])
-            for c in np.flatnonzero((cubic < -tol).any(axis=0)):
-                t_dip = ts[c] + h[c] * s[int(np.argmin(cubic[:, c])), 0]
+            s = _DIP_POINTS
+            hk = h[k]
+            cubic = ((2 * s**3 - 3 * s**2 + 1) * g[k] + (s**3 - 2 * s**2 + s) * hk * rate[k]
+                     + (-2 * s**3 + 3 * s**2) * g[k + 1] + (s**3 - s**2) * hk * rate[k + 1])
+            for i in np.flatnonzero((cubic < -tol).any(axis=0)):
+                c = int(k[i])
+                t_dip = ts[c] + h[c] * s[int(np.argmin(cubic[:, i])), 0]
                 Xl, Zl = (X0, Z0) if c == 0 else (xs[:, c - 1], zs[:, c - 1])
                 xd, zd = self._call(run, 1, Xl, Zl, U, ts[c], t_dip - ts[c], location=True)
                 if self._guards_at(X0, U, np.array([t_dip]), xd, offsets)[0][0] < -tol:
@@ -849,6 +857,10 @@ def illinois(evaluate: Callable[[float], tuple[float, Any]], a: float, fa: float
             fb = fb / 2 if kept == 1 else fb
             kept = 1
     return b, payload, b - a <= width
+
+
+_DIP_POINTS = np.linspace(0.0, 1.0, 10)[1:-1, None]
+"""Where the interpolant of the smallest guard is looked at between two detection points (fractions)."""
 
 
 def _round_significant(values: np.ndarray, digits: int = 12) -> np.ndarray:
