@@ -53,14 +53,14 @@ def test_lifted_function_equals_the_original_and_names_no_parameter_value() -> N
 @needs_cc
 @pytest.mark.parametrize("mode", [int(m) for m in TireMode])
 @pytest.mark.parametrize("brake", [int(b) for b in BrakeState])
-def test_compiled_guards_equal_the_vm(mode: int, brake: int) -> None:
+@pytest.mark.parametrize("n", [37, 200])  # through the kernel's buffers, and in place
+def test_compiled_guards_equal_the_vm(mode: int, brake: int, n: int) -> None:
     plant, params = _plant()
     sim = HybridSimulator(plant.build(), params)
     f = sim.machine.guard_min(mode, brake)
     compiled = build_kernels("test_guards", {"g": f}, build_after=1)["g"]
     vm = build_kernels("test_guards", {"g": f}, compiled=False)["g"]
     assert isinstance(compiled, CompiledKernel) and isinstance(vm, VMKernel)
-    n = 37
     X = _points(n, sim.nx, mode, brake, sim.machine.i_mode, sim.machine.i_brake)
     t = np.linspace(0.0, 1.0, n)
     U = np.array([300.0, 50.0, 3900.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1e30, -1e30])

@@ -34,10 +34,10 @@ def test_an_idas_failure_names_the_time_and_keeps_the_rows_before(monkeypatch):
     def failing(n: int, calc_ic: bool = False):
         F = real(n, calc_ic)
 
-        def call(x0, z0, p, u):
-            if u[0] == 100.0:  # the segment after the torque's step at 0.05 s
+        def call(x0, z0, p):
+            if p[2] == 100.0:  # the segment after the torque's step at 0.05 s (p: segment time, step, U)
                 raise RuntimeError("IDASolve returned IDA_CONV_FAIL")
-            return F(x0, z0, p, u)
+            return F(x0, z0, p)
         return call
 
     monkeypatch.setattr(sim, "stepper", failing)

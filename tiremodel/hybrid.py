@@ -218,9 +218,11 @@ class HybridSimulator:
         Z_rows = model.z_guess(ts, Xs, Us)
         stacked = ca.Function("stacked_outputs", [ts, Xs, Us],
                               [ca.vertcat(*model.outputs(ts, Xs, Z_rows, Us), model.stored_energy(Xs))])
-        tau, P = ca.SX.sym("tau"), ca.SX.sym("P", 2)  # P: segment time at tau = 0 [s], step length [s]
+        # p: segment time at tau = 0 [s], step length [s], then the inputs' piece U (a parameter of the call, not a
+        # control: IDAS is given one vector, not a copy of U per output point)
+        tau, P = ca.SX.sym("tau"), ca.SX.sym("P", 2)
         ode, alg = model.dae(P[0] + P[1] * tau, Xs, Zs, Us)
-        self._dae = {"t": tau, "x": Xs, "z": Zs, "p": P, "u": Us, "ode": P[1] * ode, "alg": alg}
+        self._dae = {"t": tau, "x": Xs, "z": Zs, "p": ca.vertcat(P, Us), "ode": P[1] * ode, "alg": alg}
         self._channel = {ch: k for k, ch in enumerate(model.channels)}
         self._buffered: dict[tuple[Any, ...], BufferedFunction] = {}
         # the functions evaluated at many points (or often): compiled together into one library shared by every
@@ -261,7 +263,7 @@ class HybridSimulator:
         return F
 
     def stepper(self, n: int, calc_ic: bool = False, narrow: int = 0) -> Callable[..., list[np.ndarray]]:
-        """The integrator as a buffered call: (x0, z0, p, u tiled, ...) -> [xf, zf, ...] (see :meth:`integrator`)."""
+        """The integrator as a buffered call: (x0, z0, [pos, h, *U]) -> [xf, zf, ...] (see :meth:`integrator`)."""
         key = ("idas", n, calc_ic, narrow)
         f = self._buffered.get(key)
         if f is None:
@@ -618,7 +620,7 @@ class HybridSimulator:
         if n > m:
             built = len(self._integrators)
             try:
-                out = self.stepper(n)(X, Z, (pos, h), np.tile(U, n))
+                out = self.stepper(n)(X, Z, _params(pos, h, U))
                 run.stats["integrator_calls"] += 1
                 return out[0][:, :m].copy(), out[1][:, :m].copy()
             except RuntimeError:
@@ -645,12 +647,15 @@ class HybridSimulator:
         def f(X: np.ndarray, tau: float) -> float:
             return float(gmin(1, tau, X, U, offsets)[0][0, 0]) + tol  # (the rate, its second output, unused)
 
+        def f_many(Xs: np.ndarray, taus: np.ndarray) -> np.ndarray:
+            return gmin(len(taus), taus, Xs, U, offsets)[0].ravel() + tol
+
         fa = f(Xa, ta)
         if fa < 0:  # the left point has crossed already (only at a restart on an input jump): it is the event
             return ta, Xa
         tb, fb, Xb = t_right, f(X_right, t_right), X_right
         width = tb - ta
-        t_est = self._hermite_root(ta, Xa, Za, tb, X_right, Z_right, U, f, fa, fb)
+        t_est = self._hermite_root(ta, Xa, Za, tb, X_right, Z_right, U, f_many, fa, fb)
         if t_est is not None:
             # a bracket [t_lo, t_hi] of width delta..2*delta about the estimate, both ends from one IDAS call
             delta = max(self.options.time_tol * max(1.0, abs(run.log.t_segment + tb)), 1e-7 * width)
@@ -676,7 +681,7 @@ class HybridSimulator:
         """
         built = len(self._integrators)
         try:
-            out = self.stepper(2, False, narrow)(X, Z, (ta, tb - ta), np.tile(U, 2))
+            out = self.stepper(2, False, narrow)(X, Z, _params(ta, tb - ta, U))
             run.stats["location_calls"] += 1
             return out[0][:, 0].copy(), out[0][:, 1].copy()
         except RuntimeError:
@@ -688,22 +693,44 @@ class HybridSimulator:
                 self._call(run, 1, X, Z, U, ta, tb - ta, location=True)[0][:, 0])
 
     def _hermite_root(self, ta: float, Xa: np.ndarray, Za: np.ndarray, tb: float, Xb: np.ndarray, Zb: np.ndarray,
-                      U: np.ndarray, f: Callable[[np.ndarray, float], float], fa: float, fb: float) -> float | None:
-        """Where the smallest guard crosses on the cubic Hermite interpolant of the states; None if it does not."""
+                      U: np.ndarray, f_many: Callable[[np.ndarray, np.ndarray], np.ndarray], fa: float,
+                      fb: float) -> float | None:
+        """Where the smallest guard first crosses on the cubic Hermite interpolant of the states; None if not found.
+
+        ``f_many`` is the guard (crossed below 0) at states and times given as
+        arrays. The first crossing is bracketed by two rounds of 32 points on
+        the interpolant (each one call of the guard), then found by regula
+        falsi (Illinois) in the bracket left.
+        """
         ode = self._kernels["ode"]
         h = tb - ta
-        da = ode(1, ta, Xa, Za, U)[0].ravel() * h
-        db = ode(1, tb, Xb, Zb, U)[0].ravel() * h
+        ends = np.column_stack([Xa, ode(1, ta, Xa, Za, U)[0].ravel() * h, Xb, ode(1, tb, Xb, Zb, U)[0].ravel() * h])
+        i_mode, i_brake = self.machine.i_mode, self.machine.i_brake
 
-        def state(s: float) -> np.ndarray:  # s in [0, 1]
-            h00, h10, h01, h11 = 2 * s**3 - 3 * s**2 + 1, s**3 - 2 * s**2 + s, -2 * s**3 + 3 * s**2, s**3 - s**2
-            X = h00 * Xa + h10 * da + h01 * Xb + h11 * db
-            X[self.machine.i_mode], X[self.machine.i_brake] = Xa[self.machine.i_mode], Xa[self.machine.i_brake]
+        def states(s: np.ndarray) -> np.ndarray:  # s in [0, 1]; states as columns
+            basis = np.vstack([2 * s**3 - 3 * s**2 + 1, s**3 - 2 * s**2 + s, -2 * s**3 + 3 * s**2, s**3 - s**2])
+            X = np.asfortranarray(ends @ basis)
+            X[i_mode], X[i_brake] = Xa[i_mode], Xa[i_brake]
             return X
 
-        s, _, converged = illinois(lambda s: (f(state(s), ta + s * h), None), 0.0, fa, 1.0, fb, None,
-                                   0.1 * self.options.time_tol / h, clamp=1e-3)
-        return ta + s * h if converged else None
+        lo, f_lo, hi, f_hi = 0.0, fa, 1.0, fb
+        for _ in range(2):
+            s = np.linspace(lo, hi, 34)[1:-1]
+            g = f_many(states(s), ta + s * h)
+            below = np.flatnonzero(g < 0)
+            if below.size:
+                k = int(below[0])
+                hi, f_hi = float(s[k]), float(g[k])
+                if k:
+                    lo, f_lo = float(s[k - 1]), float(g[k - 1])
+            else:
+                lo, f_lo = float(s[-1]), float(g[-1])
+
+        def at(s: float) -> tuple[float, None]:
+            return float(f_many(states(np.array([s])), np.array([ta + s * h]))[0]), None
+
+        s_root, _, converged = illinois(at, lo, f_lo, hi, f_hi, None, 0.1 * self.options.time_tol / h, clamp=1e-3)
+        return ta + s_root * h if converged else None
 
     def _illinois(self, run: _Run, left: tuple[float, np.ndarray, np.ndarray], a: tuple[float, float],
                   b: tuple[float, float, np.ndarray], U: np.ndarray,
@@ -734,7 +761,7 @@ class HybridSimulator:
         try:
             for calc_ic in (False, True):
                 try:
-                    out = self.stepper(n, calc_ic)(X, Z, (pos, h), np.tile(U, n))
+                    out = self.stepper(n, calc_ic)(X, Z, _params(pos, h, U))
                     run.stats["location_calls" if location else "integrator_calls"] += 1
                     return out[0].copy(), out[1].copy()
                 except RuntimeError as exc:
@@ -857,6 +884,13 @@ def illinois(evaluate: Callable[[float], tuple[float, Any]], a: float, fa: float
             fb = fb / 2 if kept == 1 else fb
             kept = 1
     return b, payload, b - a <= width
+
+
+def _params(pos: float, h: float, U: np.ndarray) -> np.ndarray:
+    """The integrators' parameter vector: segment time at the call's start [s], step [s], the inputs' piece."""
+    p = np.empty(2 + len(U))
+    p[0], p[1], p[2:] = pos, h, U
+    return p
 
 
 _DIP_POINTS = np.linspace(0.0, 1.0, 10)[1:-1, None]

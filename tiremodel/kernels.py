@@ -41,6 +41,9 @@ __all__ = ["Kernel", "CompiledKernel", "VMKernel", "build_kernels", "call_size",
 _BLOCK = 1024
 """Points per call of a mapped function on CasADi's VM."""
 
+_IN_PLACE = 64
+"""From this many points on, a compiled kernel reads its arguments and writes its results in place (no copies)."""
+
 
 def lift_constants(f: ca.Function) -> tuple[ca.Function, np.ndarray]:
     """``f`` rebuilt with every use of a numeric constant in its algorithm as an element of a last input ``c``.
@@ -194,6 +197,8 @@ class CompiledKernel(Kernel):
             self._out[j] = b.ctypes.data
 
     def __call__(self, n: int, *args: ArrayLike) -> list[np.ndarray]:
+        if n >= _IN_PLACE:
+            return self._in_place(n, args)
         if n > self._cap:
             self._grow(max(n, 2 * self._cap))
         strides = self._in_stride
@@ -211,6 +216,19 @@ class CompiledKernel(Kernel):
         if self._fn(n, self._in, strides, self._out, self._out_stride):
             raise RuntimeError(f"{self.function.name()} failed")
         return [b[: numel * n].reshape(numel, n, order="F").copy() for b, numel in zip(self._bufs_out, self.numel_out)]
+
+    def _in_place(self, n: int, args: tuple[ArrayLike, ...]) -> list[np.ndarray]:
+        """A call of many points: the library reads the arguments and writes the results where they are."""
+        name = self.function.name()
+        flats = [np.asfortranarray(a, dtype=float).ravel(order="F") for a in args]
+        outs = [np.empty((numel, n), order="F") for numel in self.numel_out]
+        in_ptr = (ctypes.c_void_p * (len(flats) + 1))(*[f.ctypes.data for f in flats], self._c.ctypes.data)
+        out_ptr = (ctypes.c_void_p * len(outs))(*[o.ctypes.data for o in outs])
+        strides = (ctypes.c_long * (len(flats) + 1))(
+            *[numel if _per_point(f, numel, n, name, i) else 0 for i, (f, numel) in enumerate(zip(flats, self.numel_in))])
+        if self._fn(n, in_ptr, strides, out_ptr, self._out_stride):
+            raise RuntimeError(f"{name} failed")
+        return outs
 
 
 class VMKernel(Kernel):
