@@ -702,20 +702,21 @@ class HybridSimulator:
         the interpolant (each one call of the guard), then found by regula
         falsi (Illinois) in the bracket left.
         """
-        ode = self._kernels["ode"]
         h = tb - ta
-        ends = np.column_stack([Xa, ode(1, ta, Xa, Za, U)[0].ravel() * h, Xb, ode(1, tb, Xb, Zb, U)[0].ravel() * h])
+        rates = self._kernels["ode"](2, np.array([ta, tb]), np.column_stack([Xa, Xb]), np.column_stack([Za, Zb]), U)[0]
+        ends = np.column_stack([Xa, rates[:, 0] * h, Xb, rates[:, 1] * h])
         i_mode, i_brake = self.machine.i_mode, self.machine.i_brake
 
         def states(s: np.ndarray) -> np.ndarray:  # s in [0, 1]; states as columns
-            basis = np.vstack([2 * s**3 - 3 * s**2 + 1, s**3 - 2 * s**2 + s, -2 * s**3 + 3 * s**2, s**3 - s**2])
-            X = np.asfortranarray(ends @ basis)
+            s2 = s * s
+            s3 = s2 * s
+            X = ends @ np.array([2 * s3 - 3 * s2 + 1, s3 - 2 * s2 + s, 3 * s2 - 2 * s3, s3 - s2])
             X[i_mode], X[i_brake] = Xa[i_mode], Xa[i_brake]
             return X
 
         lo, f_lo, hi, f_hi = 0.0, fa, 1.0, fb
         for _ in range(2):
-            s = np.linspace(lo, hi, 34)[1:-1]
+            s = lo + (hi - lo) * _ROOT_GRID
             g = f_many(states(s), ta + s * h)
             below = np.flatnonzero(g < 0)
             if below.size:
@@ -892,6 +893,9 @@ def _params(pos: float, h: float, U: np.ndarray) -> np.ndarray:
     p[0], p[1], p[2:] = pos, h, U
     return p
 
+
+_ROOT_GRID = np.linspace(0.0, 1.0, 34)[1:-1]
+"""Where a round of the crossing's estimate looks at the interpolant (fractions of the bracket)."""
 
 _DIP_POINTS = np.linspace(0.0, 1.0, 10)[1:-1, None]
 """Where the interpolant of the smallest guard is looked at between two detection points (fractions)."""
