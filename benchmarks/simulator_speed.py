@@ -26,8 +26,12 @@ tolerances (rtol 1e-9; atol 1e-9 m/s on V_x, 1e-9/r rad/s on Omega). It is only
 for this benchmark; the script checks that both give the same trajectory.
 
 tiremodel is timed cold (``tiremodel.runner.simulate``: the CasADi functions
-and IDAS integrators built, then the run, as ``tiremodel simulate`` does) and
-warm (a second ``run`` on the same simulator). Reported: best of ``--repeats``.
+and IDAS integrators built, then the run, as ``tiremodel simulate`` does; the
+plant's compiled library is in the disk cache from the third build of its
+structure on, see tiremodel.kernels) and warm (a second ``run`` on the same
+simulator), and warm on CasADi's VM (``SolverOptions(compiled=False)``, what a
+machine without a C compiler runs). Reported: best of ``--repeats``; the warm
+runs and the scipy methods interleaved, one of each per round.
 """
 
 from __future__ import annotations
@@ -37,6 +41,7 @@ import math
 import os
 import sys
 import time
+from dataclasses import replace
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -48,6 +53,7 @@ import scipy  # noqa: E402
 from scipy.integrate import solve_ivp  # noqa: E402
 
 from tiremodel.plants import GRAVITY  # noqa: E402
+from tiremodel.hybrid import HybridSimulator  # noqa: E402
 from tiremodel.runner import build_simulator, simulate  # noqa: E402
 from scenarios.format import parse_scenario  # noqa: E402
 
@@ -252,6 +258,25 @@ def best_of(fn, repeats: int):
     return best, value
 
 
+def best_interleaved(fns: dict, repeats: int) -> tuple[dict, dict, dict]:
+    """Each of ``fns`` once per round, ``repeats`` rounds: the best wall and CPU (process) time of each, and its value.
+
+    Interleaving gives every contender the same share of a machine whose load
+    changes while the benchmark runs; the CPU time is less disturbed by other
+    processes than the wall time.
+    """
+    wall = {k: math.inf for k in fns}
+    cpu = {k: math.inf for k in fns}
+    values: dict = {}
+    for _ in range(repeats):
+        for k, fn in fns.items():
+            w, c = time.perf_counter(), time.process_time()
+            values[k] = fn()
+            wall[k] = min(wall[k], time.perf_counter() - w)
+            cpu[k] = min(cpu[k], time.process_time() - c)
+    return wall, cpu, values
+
+
 METHODS = ("RK45", "Radau")
 """The scipy methods timed; each case is compared with the faster of the two."""
 
@@ -272,49 +297,62 @@ def main(argv=None) -> int:
     args = ap.parse_args(argv)
     print(f"python {sys.version.split()[0]}, casadi {ca.__version__}, scipy {scipy.__version__}, "
           f"numpy {np.__version__}, {os.cpu_count()} CPUs, {_load()}; best of {args.repeats}\n")
-    hdr = (f"{'scenario':<22} {'output':>6} {'rows':>6} {'tm cold s':>9} {'tm warm s':>9} "
+    hdr = (f"{'scenario':<22} {'output':>6} {'rows':>6} {'tm cold s':>9} {'tm warm s':>9} {'warm VM s':>9} "
            + "".join(f"{m + ' s':>9}" for m in METHODS)
-           + f" {'warm/fastest':>12} {'cold/fastest':>12} {'events tm/sp':>12} {'max|dV| m/s':>11}")
+           + f" {'warm/fastest':>12} {'(CPU)':>6} {'VM/fastest':>10} {'cold/fastest':>12} {'events tm/sp':>12}"
+           + f" {'max|dV| m/s':>11}")
     print(hdr)
     print("-" * len(hdr))
     profiles = []
-    md = ["| scenario | output | rows | tiremodel cold (s) | tiremodel warm (s) | "
+    md = ["| scenario | output | rows | tiremodel cold (s) | tiremodel warm (s) | warm, CasADi VM (s) | "
           + " | ".join(f"{m} (s)" for m in METHODS)
-          + " | warm / fastest | cold / fastest | mode changes (tm / scipy) | largest difference in V_x (m/s) |",
-          "|---|---|" + "---:|" * (9 + len(METHODS) - 2)]
+          + " | warm / fastest | same, CPU time | VM / fastest | cold / fastest | mode changes (tm / scipy) "
+          "| largest difference in V_x (m/s) |",
+          "|---|---|" + "---:|" * (12 + len(METHODS) - 2)]
     for name, data in SCENARIOS.items():
         for step in ("1 ms", "10 ms"):
             d = {k: dict(v) for k, v in data.items()}
             d["simulation"]["output_step"] = step
             scn = parse_scenario(d, name)
             cold, res = best_of(lambda: simulate(scn), args.repeats)
-            sim = build_simulator(scn)
-            sim.run(scn.initial, scn.inputs, scn.stop_time, scn.output_step)  # integrators built here
+            sim = build_simulator(scn)  # compiled kernels (the structure has been built before: cold)
+            vm = HybridSimulator(sim.model, sim.params, replace(sim.options, compiled=False))
+            for s_ in (sim, vm):
+                s_.run(scn.initial, scn.inputs, scn.stop_time, scn.output_step)  # integrators built here
 
             def warm_run():
                 return sim.run(scn.initial, scn.inputs, scn.stop_time, scn.output_step)
-            warm, _ = best_of(warm_run, args.repeats)
             peer = NumpyQuarterCar(scn)
-            times = {}
+            contenders = {"warm": warm_run, "vm": lambda: vm.run(scn.initial, scn.inputs, scn.stop_time,
+                                                               scn.output_step)}
             for method in METHODS:
-                times[method], (grid, y) = best_of(
-                    lambda: peer.run(scn.stop_time, scn.output_step, scn.initial.speed, method=method), args.repeats)
+                contenders[method] = (lambda m: lambda: peer.run(scn.stop_time, scn.output_step, scn.initial.speed,
+                                                                 method=m))(method)
+            wall, cpu, values = best_interleaved(contenders, args.repeats)
+            warm, warm_vm = wall["warm"], wall["vm"]
+            times = {m: wall[m] for m in METHODS}
+            grid, y = values[METHODS[-1]]
             fastest = min(times.values())
+            fastest_cpu = min(cpu[m] for m in METHODS)
             n = min(len(grid), len(res.t))
             assert np.allclose(grid[:n], res.t[:n]) and np.all(np.isfinite(y))
             dV = float(np.nanmax(np.abs(y[0, :n] - res.V_x[:n])))
             ev_tm = len(res.mode_changes)
             ev_sp = sum(1 for _, kind in peer.events if kind in ("breakaway", "lock", "slip reversal"))
-            md.append(f"| {name} | {step} | {len(res)} | {cold:.4f} | {warm:.4f} | "
+            md.append(f"| {name} | {step} | {len(res)} | {cold:.4f} | {warm:.4f} | {warm_vm:.4f} | "
                       + " | ".join(f"{times[m]:.4f}" for m in METHODS)
-                      + f" | {warm / fastest:.2f} | {cold / fastest:.2f} | {ev_tm} / {ev_sp} | {dV:.2e} |")
-            print(f"{name:<22} {step:>6} {len(res):>6} {cold:>9.4f} {warm:>9.4f} "
+                      + f" | {warm / fastest:.2f} | {cpu['warm'] / fastest_cpu:.2f} | {warm_vm / fastest:.2f} "
+                      f"| {cold / fastest:.2f} | {ev_tm} / {ev_sp} | {dV:.2e} |")
+            print(f"{name:<22} {step:>6} {len(res):>6} {cold:>9.4f} {warm:>9.4f} {warm_vm:>9.4f} "
                   + "".join(f"{times[m]:>9.4f}" for m in METHODS)
-                  + f" {warm / fastest:>12.2f} {cold / fastest:>12.2f} {f'{ev_tm}/{ev_sp}':>12} {dV:>11.2e}")
+                  + f" {warm / fastest:>12.2f} {cpu['warm'] / fastest_cpu:>6.2f} {warm_vm / fastest:>10.2f}"
+                  + f" {cold / fastest:>12.2f} {f'{ev_tm}/{ev_sp}':>12} {dV:>11.2e}")
             if args.profile:
                 profiles.append((f"{name} at {step}", _profile(warm_run)))
     print("\ntm = tiremodel (IDAS, reltol 1e-9), cold = simulator built and run as `tiremodel simulate` does, warm = "
-          "a second run of the same simulator;\nRK45 / Radau = solve_ivp with events on the numpy quarter car (rtol "
+          "a second run of the same simulator (its guards and outputs compiled to C), warm VM = the same on CasADi's "
+          "VM (no C compiler);\nwarm, its two ratios, VM and the scipy columns are measured interleaved, best of "
+          "the repeats; (CPU) is the warm ratio in process CPU time;\nRK45 / Radau = solve_ivp with events on the numpy quarter car (rtol "
           "1e-9, V_x of RK45 and Radau from the last method run); ratios to the faster scipy method (< 1: tiremodel "
           "faster).\nevents: mode changes reported by tiremodel / breakaway, lock and reversal events of the peer; "
           "max|dV|: largest difference of V_x on the output grid.")

@@ -76,6 +76,7 @@ def test_compiled_guards_equal_the_vm(mode: int, brake: int, n: int) -> None:
 def test_a_structure_is_compiled_when_used_again_and_values_share_its_library(
         monkeypatch: pytest.MonkeyPatch, tmp_path: Path) -> None:
     monkeypatch.setenv("TIREMODEL_CACHE_DIR", str(tmp_path))
+    monkeypatch.setattr(kernels, "BUILD_AFTER", 2)
     kinds, libraries = [], set()
     for mu_s, mu_k, mass in ((0.9, 0.7, 400.0), (0.3, 0.2, 1234.5), (1.1, 1.05, 80.0), (0.5, 0.45, 1000.0)):
         plant, params = _plant(mu_s, mu_k, mass)

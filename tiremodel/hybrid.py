@@ -12,15 +12,23 @@ How a run goes (tire-model.md, sections 6 and 11):
 3. IDAS integrates the DAE without event handling over a stretch of
    detection points (the output grid, subdivided so that no two points are
    more than ``SolverOptions.check_step`` apart, a twentieth of the carcass's
-   period for a compliant tire). Every guard of the mode
-   table is evaluated at every point. At the first point where one is crossed,
-   the crossing is bracketed between that point and the one before and
-   located by regula falsi (Illinois) on IDAS's solution, integrating from the
-   left point; the state just past the crossing goes to the mode machine, and
-   IDAS restarts there.
+   period for a compliant tire), in one call of up to ``SolverOptions.chunk``
+   points. The smallest armed guard and its rate are evaluated at every
+   point, and between points wherever the guard's cubic interpolant could
+   dip below zero. At the first point where one is crossed, the crossing is
+   estimated on the cubic Hermite interpolant of the states, bracketed by one
+   IDAS call from the point before (with outputs a hair either side of the
+   estimate), or else located by regula falsi (Illinois) on IDAS's solution;
+   the state just past the crossing goes to the mode machine, and IDAS
+   restarts there.
 4. The outputs are evaluated on the grid from the plant's ``outputs`` function,
    and the physical invariants are checked on every row
    (:func:`tiremodel.invariants.check_invariants`).
+
+The guards, their rates, the outputs and the plant's ODE are evaluated over
+many points at once by :mod:`tiremodel.kernels`: compiled to C (one cached
+library per plant structure, the parameters passed in) when a C compiler is
+there, else on CasADi's VM, with the same numbers.
 
 Why not CasADi's own events: in CasADi 3.8.2 the ``transition`` mechanism of
 ``integrator`` locates a crossing only when it lies in IDAS's last internal
@@ -108,9 +116,9 @@ class SolverOptions:
     compiled : bool
         Evaluate the guards, their rates and the outputs compiled to C
         (:mod:`tiremodel.kernels`: one library per plant structure, cached on
-        disk, built the second time a simulator of that structure is made on
+        disk, built the third time a simulator of that structure is made on
         this machine) when a C compiler is found; False, no compiler, or the
-        first simulator of a structure: CasADi's VM (the same numbers).
+        first simulators of a structure: CasADi's VM (the same numbers).
     """
 
     reltol: float = 1e-9

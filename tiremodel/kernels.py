@@ -23,6 +23,7 @@ Both give the same numbers to rounding (the tests compare them).
 from __future__ import annotations
 
 import ctypes
+import os
 from collections.abc import Hashable, Mapping, Sequence
 from pathlib import Path
 from typing import TypeVar
@@ -287,10 +288,11 @@ def call_size(n: int, up: bool = False) -> int:
     return -(-n // q) * q if up else n // q * q
 
 
-BUILD_AFTER = 2
-"""A plant structure is compiled the second time a simulator of it is built on this machine (the first one
-runs on CasADi's VM): a test suite of hundreds of one-off structures compiles none of them, a sweep or a
-repeated scenario compiles its structure once."""
+BUILD_AFTER = int(os.environ.get("TIREMODEL_BUILD_AFTER", "3"))
+"""A plant structure is compiled the third time a simulator of it is built on this machine (the first two
+run on CasADi's VM): a compile costs about a second, which a one-off scenario never earns back, while a
+sweep or a scenario run again compiles its structure once. (In five of this project's test files, 40 % of the
+structures are built once and 60 % twice or less.) ``$TIREMODEL_BUILD_AFTER`` sets another count (1: at once)."""
 
 
 def build_kernels(name: str, functions: Mapping[K, ca.Function], compiled: bool = True,
