@@ -28,7 +28,7 @@ import casadi as ca
 
 from .errors import TireModelError
 
-__all__ = ["CompilerError", "DeferredBuild", "CompiledLibrary", "cache_dir", "compile_library", "compile_source",
+__all__ = ["CompilerError", "CompiledLibrary", "cache_dir", "compile_library", "compile_source", "count_request",
            "generate_c"]
 
 FLAGS: tuple[str, ...] = ("-O2", "-ffp-contract=off", "-fPIC", "-shared")
@@ -38,10 +38,6 @@ CasADi's virtual machine does."""
 
 class CompilerError(TireModelError, RuntimeError):
     """No C compiler, or the generated code did not compile; the message names the compiler and its first error."""
-
-
-class DeferredBuild(CompilerError):
-    """The library is not in the cache, and its code has been asked for fewer times than ``build_after``."""
 
 
 @dataclass(frozen=True)
@@ -79,6 +75,24 @@ def cache_dir() -> Path:
     return base / "tiremodel" / "compiled"
 
 
+def count_request(name: str, key: str) -> int:
+    """Count one more request for the code ``name`` / ``key`` on this machine; how many there have been, this one included.
+
+    The count is kept in the cache directory (one line appended per request:
+    concurrent processes do not lose one), so a caller can compile only code
+    that is asked for again. 0 when the cache directory cannot be written.
+    """
+    where = cache_dir()
+    try:
+        where.mkdir(parents=True, exist_ok=True)
+        path = where / f".requests-{name}-{key}"
+        with open(path, "a") as f:
+            f.write("+\n")
+        return len(path.read_text().splitlines())
+    except OSError:
+        return 0
+
+
 def compiler() -> str:
     """The C compiler's path; :class:`CompilerError` when there is none."""
     cc = os.environ.get("CC", "cc")
@@ -99,7 +113,7 @@ def generate_c(functions: Sequence[ca.Function], name: str, directory: Path, *, 
 
 
 def compile_library(name: str, functions: Sequence[ca.Function], *, extra_sources: Sequence[str] = (),
-                    extra_flags: Sequence[str] = (), build_after: int = 1) -> CompiledLibrary:
+                    extra_flags: Sequence[str] = ()) -> CompiledLibrary:
     """The shared library of ``functions`` (and C sources ``extra_sources``, given as text), from the cache or built.
 
     Parameters
@@ -112,24 +126,19 @@ def compile_library(name: str, functions: Sequence[ca.Function], *, extra_source
         Further C translation units, as text, compiled into the same library.
     extra_flags : sequence of str
         Compiler flags beyond :data:`FLAGS`.
-    build_after : int
-        Compile only at the ``build_after``-th time this code is asked for on
-        this machine (counted in the cache directory); before that,
-        :class:`DeferredBuild`. 1 (the default): compile at once. A caller
-        with a fallback uses 2 to compile only code that is used again.
 
     Raises
     ------
     CompilerError
-        No compiler, or compilation failed (:class:`DeferredBuild`: not yet).
+        No compiler, or compilation failed.
     """
     with tempfile.TemporaryDirectory(prefix="tiremodel-gen-") as tmp:
         code = generate_c(functions, name, Path(tmp)).read_text()
-    return compile_source(name, code, extra_sources=extra_sources, extra_flags=extra_flags, build_after=build_after)
+    return compile_source(name, code, extra_sources=extra_sources, extra_flags=extra_flags)
 
 
 def compile_source(name: str, code: str, *, extra_sources: Sequence[str] = (),
-                   extra_flags: Sequence[str] = (), build_after: int = 1) -> CompiledLibrary:
+                   extra_flags: Sequence[str] = ()) -> CompiledLibrary:
     """The shared library of the C source ``code`` (and ``extra_sources``), from the cache or built.
 
     The parameters and errors are :func:`compile_library`'s; ``code`` is one
@@ -146,11 +155,6 @@ def compile_source(name: str, code: str, *, extra_sources: Sequence[str] = (),
         return CompiledLibrary(lib, source, digest, compiled=False)
     try:
         where.mkdir(parents=True, exist_ok=True)
-        if build_after > 1:
-            with open(where / "asked", "a") as asked:  # one line per time asked (appends are atomic)
-                asked.write("asked\n")
-            if len((where / "asked").read_text().splitlines()) < build_after:
-                raise DeferredBuild(f"{name}: not built until its code is asked for {build_after} times")
     except OSError as exc:
         raise CompilerError(f"cache directory {where}: {exc.strerror}") from None
     sources = [source]

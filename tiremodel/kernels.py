@@ -23,15 +23,17 @@ Both give the same numbers to rounding (the tests compare them).
 from __future__ import annotations
 
 import ctypes
+import hashlib
+from collections import Counter
 import os
-from collections.abc import Hashable, Mapping, Sequence
+from collections.abc import Hashable, Iterable, Mapping, Sequence
 from pathlib import Path
 from typing import TypeVar
 
 import casadi as ca
 import numpy as np
 
-from .compiler import CompilerError, compile_library
+from .compiler import CompilerError, compile_library, count_request
 from .fastcall import BufferedFunction
 
 ArrayLike = np.ndarray | float | Sequence[float]
@@ -308,21 +310,40 @@ def build_kernels(name: str, functions: Mapping[K, ca.Function], compiled: bool 
     compiled : bool
         False: always CasADi's VM.
     build_after : int, optional
-        Compile at the ``build_after``-th time these functions (their code)
-        are asked for on this machine (:func:`tiremodel.compiler.compile_library`);
-        1: at once; default :data:`BUILD_AFTER`.
+        Compile from the ``build_after``-th time functions of this structure
+        are asked for on this machine on (counted by
+        :func:`tiremodel.compiler.count_request` under a fingerprint of their
+        sizes, which costs nothing to take: before that, nothing is lifted or
+        generated); 1: at once; default :data:`BUILD_AFTER`.
 
     Without a C compiler, when compilation fails or is deferred, the kernels run on CasADi's VM.
     """
-    if compiled:
+    after = BUILD_AFTER if build_after is None else build_after
+    if compiled and (after <= 1 or count_request(name, _fingerprint(functions.values())) >= after):
         try:
             lifted = {key: lift_constants(f) for key, f in functions.items()}
             names = [g.name() for g, _ in lifted.values()]
             lib = compile_library(name, [g for g, _ in lifted.values()],
-                                  build_after=BUILD_AFTER if build_after is None else build_after,
                                   extra_sources=["".join(batch_driver(n) for n in names)])
             cdll = ctypes.CDLL(str(lib.path))
             return {key: CompiledKernel(functions[key], lib.path, cdll, c) for key, (g, c) in lifted.items()}
         except (CompilerError, ValueError, OSError):
             pass
     return {key: VMKernel(f) for key, f in functions.items()}
+
+
+def _fingerprint(functions: Iterable[ca.Function]) -> str:
+    """A digest of the functions' names, sizes and how many operations of each kind they do (constants aside).
+
+    Functions of one plant structure have the same fingerprint whatever the
+    parameters' values (CasADi shares a constant node between equal values,
+    so the constants are not counted); two structures that share one only
+    share the count of requests that decides when to compile (the library
+    itself is found by a hash of its code).
+    """
+    parts = [ca.CasadiMeta.version()]
+    for f in functions:
+        ops = Counter(f.instruction_id(k) for k in range(f.n_instructions()))
+        ops.pop(ca.OP_CONST, None)
+        parts.append(f"{f.name()}:{','.join(str(f.nnz_in(i)) for i in range(f.n_in()))}:{sorted(ops.items())}")
+    return hashlib.sha256("\n".join(parts).encode()).hexdigest()[:20]
