@@ -12,10 +12,13 @@ shared by all points (a flat array). :func:`build_kernels` makes a set of them:
   :func:`tiremodel.compiler.compile_library`, which caches it on disk by a hash
   of the code. Every scenario of the same structure shares that library; a
   scenario's own values are passed in at each call. The loop is called through
-  ``ctypes`` (about 1 us a call, some 10 to 30 ns a point).
-- **CasADi's VM:** without a C compiler (or with ``compiled=False``), the same
-  interface evaluates ``Function.map`` over blocks of points through
-  :class:`~tiremodel.fastcall.BufferedFunction` (about 0.3 us a point).
+  ``ctypes`` (a few microseconds a call, some 40 to 60 ns a point for the
+  guards with their rates and for the outputs). A structure is compiled only
+  once it has been asked for :data:`BUILD_AFTER` times on the machine.
+- **CasADi's VM:** without a C compiler (or with ``compiled=False``, or
+  before a structure is due), the same interface evaluates ``Function.map``
+  over blocks of points through :class:`~tiremodel.fastcall.BufferedFunction`
+  (0.4 to 0.8 us a point).
 
 Both give the same numbers to rounding (the tests compare them).
 """
