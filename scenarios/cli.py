@@ -19,7 +19,6 @@ import json
 import os
 import re
 import sys
-import traceback
 from collections.abc import Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, NoReturn
@@ -50,6 +49,18 @@ def _version() -> str:
         return metadata.version("tiremodel")
     except metadata.PackageNotFoundError:  # pragma: no cover - run from a checkout without installing
         return "unknown"
+
+
+class _VersionAction(argparse.Action):
+    """``--version``: the installed version, looked up only when asked (importlib.metadata is 15 ms of a start)."""
+
+    def __init__(self, option_strings: Sequence[str], dest: str = argparse.SUPPRESS, **kwargs: Any) -> None:
+        super().__init__(option_strings, dest, nargs=0, default=argparse.SUPPRESS, **kwargs)
+
+    def __call__(self, parser: argparse.ArgumentParser, namespace: argparse.Namespace, values: Any,
+                 option_string: str | None = None) -> None:
+        print(f"tiremodel {_version()}")
+        parser.exit()
 
 
 # -- outputs, checked before any work -------------------------------------------------------
@@ -127,10 +138,11 @@ def _load(file: str) -> Scenario:
 
     data = read_toml(file)
     check_sections(data, file)
-    from .dispatch import validate
     from .format import parse_scenario
 
     scn = parse_scenario(data, file)
+    from .dispatch import validate
+
     validate(scn)
     return scn
 
@@ -388,7 +400,7 @@ def _parser() -> argparse.ArgumentParser:
     ap = _Parser(prog="tiremodel", description="Tire (Friction Parameterized) on CasADi/IDAS: "
                                  "scenario simulation, traction control, optimal braking, scenario tests and sweeps")
     ap.add_argument("--debug", action="store_true", help="show tracebacks")
-    ap.add_argument("--version", action="version", version=f"tiremodel {_version()}")
+    ap.add_argument("--version", action=_VersionAction, help="show the version and exit")
     sub = ap.add_subparsers(dest="command", required=True, metavar="COMMAND")
     sp = sub.add_parser("simulate", help="run one scenario on the hybrid plant and write its results")
     sp.add_argument("file")
@@ -449,10 +461,18 @@ def _parser() -> argparse.ArgumentParser:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    """Entry point of the ``tiremodel`` console script; returns the exit code."""
+    """Entry point of the ``tiremodel`` console script; returns the exit code.
+
+    Called without ``argv`` (the console script, ``python -m``), the process is the command line's own: pint is
+    then imported without its support for dask arrays (:data:`tiremodel.units.PINT_WITH_DASK`, 0.09 s).
+    """
     ap = _parser()
     args = ap.parse_args(argv)
     debug = getattr(args, "debug", False)
+    if argv is None:
+        import tiremodel.units
+
+        tiremodel.units.PINT_WITH_DASK = False
     try:
         return int(args.func(args))
     except CommandError as exc:
@@ -465,6 +485,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         from tiremodel.errors import RunInterrupted, SolverError, TireModelError
 
         if debug:
+            import traceback
+
             traceback.print_exc()
         if isinstance(err, RunInterrupted):  # Ctrl-C inside a run: the rows so far are written (see simulate)
             print(f"error: {err}", file=sys.stderr)
