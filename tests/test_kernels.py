@@ -126,3 +126,16 @@ def test_a_run_without_a_compiler_is_the_compiled_run(how: str, monkeypatch: pyt
     np.testing.assert_array_equal(res.mode, reference.mode)
     for name in ("V_x", "Omega", "F_x", "E_stored"):
         np.testing.assert_allclose(getattr(res, name), getattr(reference, name), rtol=1e-12, atol=1e-9)
+
+
+@needs_cc
+def test_a_structurally_sparse_output_comes_out_dense() -> None:
+    x = ca.SX.sym("x", 2)
+    out = ca.SX(3, 1)
+    out[0], out[2] = x[0] * 1.5, ca.sin(x[1])
+    f = ca.Function("f_sparse_out", [x], [out])
+    assert f.sparsity_out(0).nnz() == 2
+    k = build_kernels("test_sparse", {"f": f}, build_after=1)["f"]
+    assert isinstance(k, CompiledKernel)
+    points = np.array([[1.0, 2.0], [-3.0, 0.5]]).T  # two points as columns
+    np.testing.assert_array_equal(k(2, points)[0], np.array([[1.5, -4.5], [0.0, 0.0], [np.sin(2.0), np.sin(0.5)]]))

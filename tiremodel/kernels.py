@@ -27,8 +27,8 @@ from __future__ import annotations
 
 import ctypes
 import hashlib
-from collections import Counter
 import os
+from collections import Counter
 from collections.abc import Hashable, Iterable, Mapping, Sequence
 from pathlib import Path
 from typing import TypeVar
@@ -68,6 +68,8 @@ def lift_constants(f: ca.Function) -> tuple[ca.Function, np.ndarray]:
     """
     if not f.is_a("SXFunction"):
         raise ValueError(f"{f.name()}: only SX functions have their constants lifted")
+    if not all(f.sparsity_in(i).is_dense() for i in range(f.n_in())):
+        raise ValueError(f"{f.name()}: the batch loop reads dense inputs only")
     ins = [ca.SX.sym(f.name_in(i), f.sparsity_in(i)) for i in range(f.n_in())]
     outs: list[list[ca.SX]] = [[ca.SX(0.0)] * f.nnz_out(j) for j in range(f.n_out())]
     work: dict[int, ca.SX] = {}
@@ -104,7 +106,8 @@ def lift_constants(f: ca.Function) -> tuple[ca.Function, np.ndarray]:
         constant.pop(o[0], None)
         work[o[0]] = value
     c_in = ca.vertcat(*syms) if syms else ca.SX(0, 1)
-    res = [ca.SX(f.sparsity_out(j), ca.vertcat(*outs[j])) if outs[j] else ca.SX(f.sparsity_out(j))
+    # dense outputs: the batch loop writes every element of each (a structural zero as 0)
+    res = [ca.densify(ca.SX(f.sparsity_out(j), ca.vertcat(*outs[j])) if outs[j] else ca.SX(f.sparsity_out(j)))
            for j in range(f.n_out())]
     g = ca.Function(f.name(), [*ins, c_in], res, [*f.name_in(), "c"], f.name_out())
     return g, np.array(consts, dtype=float)
