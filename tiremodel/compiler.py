@@ -28,7 +28,8 @@ import casadi as ca
 
 from .errors import TireModelError
 
-__all__ = ["CompilerError", "CompiledLibrary", "cache_dir", "compile_library", "compile_source", "generate_c"]
+__all__ = ["CompilerError", "CompiledLibrary", "cache_dir", "compile_library", "compile_source", "count_request",
+           "generate_c"]
 
 FLAGS: tuple[str, ...] = ("-O2", "-ffp-contract=off", "-fPIC", "-shared")
 """The compiler flags of every library (plus ``-lm``): no fused multiply-add, so that compiled code rounds as
@@ -72,6 +73,24 @@ def cache_dir() -> Path:
         return Path(explicit)
     base = Path(os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache")
     return base / "tiremodel" / "compiled"
+
+
+def count_request(name: str, key: str) -> int:
+    """Count one more request for the code ``name`` / ``key`` on this machine; how many there have been, this one included.
+
+    The count is kept in the cache directory (one line appended per request:
+    concurrent processes do not lose one), so a caller can compile only code
+    that is asked for again. 0 when the cache directory cannot be written.
+    """
+    where = cache_dir()
+    try:
+        where.mkdir(parents=True, exist_ok=True)
+        path = where / f".requests-{name}-{key}"
+        with open(path, "a") as f:
+            f.write("+\n")
+        return len(path.read_text().splitlines())
+    except OSError:
+        return 0
 
 
 def compiler() -> str:

@@ -12,15 +12,23 @@ How a run goes (tire-model.md, sections 6 and 11):
 3. IDAS integrates the DAE without event handling over a stretch of
    detection points (the output grid, subdivided so that no two points are
    more than ``SolverOptions.check_step`` apart, a twentieth of the carcass's
-   period for a compliant tire). Every guard of the mode
-   table is evaluated at every point. At the first point where one is crossed,
-   the crossing is bracketed between that point and the one before and
-   located by regula falsi (Illinois) on IDAS's solution, integrating from the
-   left point; the state just past the crossing goes to the mode machine, and
-   IDAS restarts there.
+   period for a compliant tire), in one call of up to ``SolverOptions.chunk``
+   points. The smallest armed guard and its rate are evaluated at every
+   point, and between points wherever the guard's cubic interpolant could
+   dip below zero. At the first point where one is crossed, the crossing is
+   estimated on the cubic Hermite interpolant of the states, bracketed by one
+   IDAS call from the point before (with outputs a hair either side of the
+   estimate), or else located by regula falsi (Illinois) on IDAS's solution;
+   the state just past the crossing goes to the mode machine, and IDAS
+   restarts there.
 4. The outputs are evaluated on the grid from the plant's ``outputs`` function,
    and the physical invariants are checked on every row
    (:func:`tiremodel.invariants.check_invariants`).
+
+The guards, their rates, the outputs and the plant's ODE are evaluated over
+many points at once by :mod:`tiremodel.kernels`: compiled to C (one cached
+library per plant structure, the parameters passed in) when a C compiler is
+there, else on CasADi's VM, with the same numbers.
 
 Why not CasADi's own events: in CasADi 3.8.2 the ``transition`` mechanism of
 ``integrator`` locates a crossing only when it lies in IDAS's last internal
@@ -48,8 +56,9 @@ import numpy as np
 from .errors import RunInterrupted, ScenarioError, SolverError, TireModelError
 from .fastcall import BufferedFunction
 from .invariants import check_invariants
+from .kernels import Kernel, build_kernels, call_size
 from .machine import EventLog, ModeMachine
-from .modes import TireMode, Transition, public_mode
+from .modes import BrakeState, TireMode, Transition, public_mode
 from .parameters import TireParameters
 from .plants import NO_BREAK, PlantModel
 from .profiles import Basis, Profile
@@ -104,16 +113,23 @@ class SolverOptions:
         Most located crossings in one run (a bound on the work any input can cause).
     max_steps : int
         Most IDAS internal steps in one call.
+    compiled : bool
+        Evaluate the guards, their rates and the outputs compiled to C
+        (:mod:`tiremodel.kernels`: one library per plant structure, cached on
+        disk, built the third time a simulator of that structure is made on
+        this machine) when a C compiler is found; False, no compiler, or the
+        first simulators of a structure: CasADi's VM (the same numbers).
     """
 
     reltol: float = 1e-9
     abstol_scale: float = 1.0
-    chunk: int = 4096
+    chunk: int = 16384
     check_step: float = 1e-2
     guard_tol: float = 1e-9
     time_tol: float = 1e-10
     max_events: int = 100000
     max_steps: int = 20000
+    compiled: bool = True
 
     def __post_init__(self) -> None:
         if self.chunk < 1:
@@ -201,30 +217,42 @@ class HybridSimulator:
         self.machine = ModeMachine(model, params, self.options.guard_tol)
         self.nx = len(model.state_names)
         self.nu = model.n_inputs
-        self._integrators: dict[tuple[int, bool], ca.Function] = {}
+        self._integrators: dict[tuple[int, bool, int], ca.Function] = {}
         # every output and the stored energy stacked in one matrix, evaluated on all rows at once; the
         # algebraic states of a row are its closed form (F_x and T of the mode), exact where IDAS's z is
         # only as good as its last Newton iteration
         ts, Xs, Zs, Us = ca.SX.sym("t"), ca.SX.sym("X", self.nx), ca.SX.sym("Z", 2), ca.SX.sym("U", self.nu)
         self._output_names = list(model.outputs.name_out()) + ["E_stored"]
         Z_rows = model.z_guess(ts, Xs, Us)
-        self._stacked = ca.Function("stacked_outputs", [ts, Xs, Us],
-                                    [ca.vertcat(*model.outputs(ts, Xs, Z_rows, Us), model.stored_energy(Xs))])
-        tau, P = ca.SX.sym("tau"), ca.SX.sym("P", 2)  # P: segment time at tau = 0 [s], step length [s]
+        stacked = ca.Function("stacked_outputs", [ts, Xs, Us],
+                              [ca.vertcat(*model.outputs(ts, Xs, Z_rows, Us), model.stored_energy(Xs))])
+        # p: segment time at tau = 0 [s], step length [s], then the inputs' piece U (a parameter of the call, not a
+        # control: IDAS is given one vector, not a copy of U per output point)
+        tau, P = ca.SX.sym("tau"), ca.SX.sym("P", 2)
         ode, alg = model.dae(P[0] + P[1] * tau, Xs, Zs, Us)
-        self._dae = {"t": tau, "x": Xs, "z": Zs, "p": P, "u": Us, "ode": P[1] * ode, "alg": alg}
+        self._dae = {"t": tau, "x": Xs, "z": Zs, "p": ca.vertcat(P, Us), "ode": P[1] * ode, "alg": alg}
         self._channel = {ch: k for k, ch in enumerate(model.channels)}
         self._buffered: dict[tuple[Any, ...], BufferedFunction] = {}
+        # the functions evaluated at many points (or often): compiled together into one library shared by every
+        # plant of this structure when there is a C compiler (tiremodel.kernels), else on CasADi's VM
+        ode_f = ca.Function("plant_ode", [ts, Xs, Zs, Us], [model.dae(ts, Xs, Zs, Us)[0]])
+        hot: dict[Any, ca.Function] = {"outputs": stacked, "ode": ode_f}
+        self._armed = {(int(m), int(b)): self.machine.armed(int(m), int(b)) for m in TireMode for b in BrakeState}
+        hot.update({armed: self.machine.guard_min(*state) for state, armed in self._armed.items()})
+        self._kernels = build_kernels(f"tiremodel_{model.name.lower()}", hot, compiled=self.options.compiled)
 
-    def integrator(self, n: int, calc_ic: bool = False) -> ca.Function:
+    def integrator(self, n: int, calc_ic: bool = False, narrow: int = 0) -> ca.Function:
         """The IDAS integrator over ``n`` equal steps (built on first use, then reused).
+
+        ``narrow = k > 0``: two points instead, at 1 - 2**-k and 1 of the step
+        (the two sides of a bracket around a crossing, in one call).
 
         ``calc_ic``: IDAS computes consistent initial derivatives (IDACalcIC)
         first; without it (the default) IDAS starts from the given z (the
         mode's closed form, consistent) and zero derivatives, with a first step
         of 1e-7 of a step.
         """
-        F = self._integrators.get((n, calc_ic))
+        F = self._integrators.get((n, calc_ic, narrow))
         if F is None:
             opts: dict[str, Any] = {
                 "reltol": self.options.reltol,
@@ -236,28 +264,23 @@ class HybridSimulator:
             }
             if not calc_ic:  # from z0 and zero derivatives: a first step small enough to pass the error test
                 opts["step0"] = 1e-7
-            name = f"tire_idas_{n}" + ("" if calc_ic else "_given_ic")
-            F = ca.integrator(name, "idas", self._dae, 0.0, [float(k) for k in range(1, n + 1)], opts)
-            self._integrators[(n, calc_ic)] = F
+            grid = [1.0 - 2.0**-narrow, 1.0] if narrow else [float(k) for k in range(1, n + 1)]
+            name = (f"tire_idas_bracket{narrow}" if narrow else f"tire_idas_{n}") + ("" if calc_ic else "_given_ic")
+            F = ca.integrator(name, "idas", self._dae, 0.0, grid, opts)
+            self._integrators[(n, calc_ic, narrow)] = F
         return F
 
-    def stepper(self, n: int, calc_ic: bool = False) -> Callable[..., list[np.ndarray]]:
-        """The integrator over ``n`` steps as a buffered call: (x0, z0, p, u tiled, ...) -> [xf, zf, ...]."""
-        key = ("idas", n, calc_ic)
+    def stepper(self, n: int, calc_ic: bool = False, narrow: int = 0) -> Callable[..., list[np.ndarray]]:
+        """The integrator as a buffered call: (x0, z0, [pos, h, *U]) -> [xf, zf, ...] (see :meth:`integrator`)."""
+        key = ("idas", n, calc_ic, narrow)
         f = self._buffered.get(key)
         if f is None:
-            f = self._buffered[key] = BufferedFunction(self.integrator(n, calc_ic))
+            f = self._buffered[key] = BufferedFunction(self.integrator(n, calc_ic, narrow))
         return f
 
-    def _guard_min(self, n: int, X: np.ndarray) -> BufferedFunction:
-        """The smallest guard armed in the discrete state of ``X``, at ``n`` points (states as columns)."""
-        mode, brake = int(round(X[self.machine.i_mode])), int(round(X[self.machine.i_brake]))
-        key = ("gmin", n, mode, brake)
-        f = self._buffered.get(key)
-        if f is None:
-            mapped = self.machine.guard_min(mode, brake).map(f"guard_min_{n}", "serial", n, [2, 3], [])
-            f = self._buffered[key] = BufferedFunction(mapped)
-        return f
+    def _guard_min(self, X: np.ndarray) -> Kernel:
+        """(n, t, X, U, offsets) -> the smallest guard armed in the discrete state of ``X`` and its rate, at n points."""
+        return self._kernels[self._armed[(int(round(X[self.machine.i_mode])), int(round(X[self.machine.i_brake])))]]
 
     # -- inputs ---------------------------------------------------------------------------
     def _inputs(self, inputs: Mapping[str, Profile], t_abs: float, x: float, held_torque: float | None,
@@ -492,8 +515,8 @@ class HybridSimulator:
                 run.store(X[:, None], U, np.array([pos]), np.flatnonzero(is_row[i:i + 1]))
                 i += 1
                 continue
-            n = self._equal_steps(points, i, pos, h)
-            xs, zs = self._call(run, n, X, Z, U, pos, h)
+            xs, zs = self._stretch(run, self._equal_steps(points, i, pos, h), X, Z, U, pos, h)
+            n = xs.shape[1]
             taus = pos + h * np.arange(1, n + 1)
             taus[-1] = points[i + n - 1]
             j, right = self._first_crossed(run, (pos, X, Z), U, taus, xs, zs, self.machine.offsets(log))
@@ -545,19 +568,27 @@ class HybridSimulator:
         """
         n, tol = len(taus), self.options.guard_tol
         t0, X0, Z0 = start
-        ts = np.concatenate([[t0], taus])
-        g, rate = self._guards_at(start[1], U, ts, np.column_stack([X0, xs]), offsets)
+        ts = np.empty(n + 1)
+        ts[0], ts[1:] = t0, taus
+        points = np.empty((self.nx, n + 1), order="F")
+        points[:, 0], points[:, 1:] = X0, xs
+        g, rate = self._guards_at(X0, U, ts, points, offsets)
         crossed = np.flatnonzero(g[1:] < -tol)
         j_cross = int(crossed[0]) if crossed.size else n
-        # the interpolant on every interval up to the first crossing, at a few interior points
-        k = np.arange(min(j_cross, n))
+        # the interpolant on the intervals up to the first crossing, at a few interior points; only where it can
+        # dip at all: on [0, 1] it stays above min(g_a, g_b) - 4/27 * (|m_a| + |m_b|) (m = h * rate)
+        h = np.diff(ts[: j_cross + 1])
+        m = np.abs(rate[: j_cross + 1])
+        low = np.minimum(g[:j_cross], g[1: j_cross + 1]) - (4 / 27) * h * (m[:-1] + m[1:])
+        k = np.flatnonzero(low < -tol)
         if k.size:
-            h = ts[k + 1] - ts[k]
-            s = np.linspace(0.0, 1.0, 10)[1:-1, None]
-            cubic = ((2 * s**3 - 3 * s**2 + 1) * g[k] + (s**3 - 2 * s**2 + s) * h * rate[k]
-                     + (-2 * s**3 + 3 * s**2) * g[k + 1] + (s**3 - s**2) * h * rate[k + 1])
-            for c in np.flatnonzero((cubic < -tol).any(axis=0)):
-                t_dip = ts[c] + h[c] * s[int(np.argmin(cubic[:, c])), 0]
+            s = _DIP_POINTS
+            hk = h[k]
+            cubic = ((2 * s**3 - 3 * s**2 + 1) * g[k] + (s**3 - 2 * s**2 + s) * hk * rate[k]
+                     + (-2 * s**3 + 3 * s**2) * g[k + 1] + (s**3 - s**2) * hk * rate[k + 1])
+            for i in np.flatnonzero((cubic < -tol).any(axis=0)):
+                c = int(k[i])
+                t_dip = ts[c] + h[c] * s[int(np.argmin(cubic[:, i])), 0]
                 Xl, Zl = (X0, Z0) if c == 0 else (xs[:, c - 1], zs[:, c - 1])
                 xd, zd = self._call(run, 1, Xl, Zl, U, ts[c], t_dip - ts[c], location=True)
                 if self._guards_at(X0, U, np.array([t_dip]), xd, offsets)[0][0] < -tol:
@@ -571,21 +602,40 @@ class HybridSimulator:
                    offsets: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """The smallest guard armed in the discrete state of ``X`` and its rate, at the points (ts, xs).
 
-        Maps are built for few sizes: the last point is repeated up to the next.
         """
-        m = len(ts)
-        size = _call_size(m, up=True)
-        pad = np.full(size - m, m - 1, dtype=int)
-        cols = np.concatenate([np.arange(m), pad])
-        g, rate = self._guard_min(size, X)(ts[cols], xs[:, cols], U, offsets)
-        return g.ravel()[:m].copy(), rate.ravel()[:m].copy()
+        g, rate = self._guard_min(X)(len(ts), ts, xs, U, offsets)
+        return g.ravel(), rate.ravel()
 
     def _equal_steps(self, points: np.ndarray, i: int, pos: float, h: float) -> int:
-        """How many points from ``i`` on one IDAS call takes: ``h`` apart, up to ``chunk``, a size of ``_call_size``."""
+        """How many points from ``i`` on are ``h`` apart (up to ``chunk``): what one IDAS call can take."""
         limit = min(self.options.chunk, len(points) - i)
         gaps = np.diff(points[i:i + limit])
         unequal = np.flatnonzero(np.abs(gaps - h) > 1e-9 * h)
-        return _call_size(int(unequal[0]) + 1 if unequal.size else limit)
+        return int(unequal[0]) + 1 if unequal.size else limit
+
+    def _stretch(self, run: _Run, m: int, X: np.ndarray, Z: np.ndarray, U: np.ndarray, pos: float,
+                 h: float) -> tuple[np.ndarray, np.ndarray]:
+        """X and Z at up to ``m`` steps of ``h`` from ``pos``, in one IDAS call (as columns).
+
+        Integrators are built for few sizes (:func:`~tiremodel.kernels.call_size`),
+        so the call is made over the next size up and the steps past ``m`` are
+        dropped (at most an eighth more, on the current inputs' piece: one
+        call instead of several restarts). If that call fails, the steps past
+        ``m`` may be why: it is made again over the size down (with the
+        retries of :meth:`_call`), which may return fewer than ``m`` steps.
+        """
+        n = call_size(m, up=True)
+        if n > m:
+            built = len(self._integrators)
+            try:
+                out = self.stepper(n)(X, Z, _params(pos, h, U))
+                run.stats["integrator_calls"] += 1
+                return out[0][:, :m].copy(), out[1][:, :m].copy()
+            except RuntimeError:
+                run.stats["failed_calls"] += 1
+            finally:
+                run.stats["integrators_built"] += len(self._integrators) - built
+        return self._call(run, call_size(m), X, Z, U, pos, h)
 
     def _locate(self, run: _Run, left: tuple[float, np.ndarray, np.ndarray], t_right: float, X_right: np.ndarray,
                 Z_right: np.ndarray, U: np.ndarray) -> tuple[float, np.ndarray]:
@@ -593,71 +643,103 @@ class HybridSimulator:
 
         The crossing is first estimated on the cubic Hermite interpolant of the
         states at the two points (their derivatives from the DAE), then
-        bracketed by two IDAS integrations from the left point a hair either
-        side of the estimate. When the interpolant misjudges it, regula falsi
+        bracketed by one IDAS integration from the left point with an output a
+        hair either side of the estimate. When the interpolant misjudges it, regula falsi
         (Illinois) on IDAS's solution finds it in what is left of the bracket.
         Either way the state returned has crossed.
         """
         tol = self.options.guard_tol
         ta, Xa, Za = left
-        gmin, offsets = self._guard_min(1, Xa), self.machine.offsets(run.log)
+        gmin, offsets = self._guard_min(Xa), self.machine.offsets(run.log)
 
         def f(X: np.ndarray, tau: float) -> float:
-            return float(gmin(tau, X, U, offsets)[0][0, 0]) + tol  # (the rate, its second output, unused)
+            return float(gmin(1, tau, X, U, offsets)[0][0, 0]) + tol  # (the rate, its second output, unused)
 
-        def at(tau: float) -> np.ndarray:
-            return self._call(run, 1, Xa, Za, U, ta, tau - ta, location=True)[0][:, 0]
+        def f_many(Xs: np.ndarray, taus: np.ndarray) -> np.ndarray:
+            return gmin(len(taus), taus, Xs, U, offsets)[0].ravel() + tol
 
         fa = f(Xa, ta)
         if fa < 0:  # the left point has crossed already (only at a restart on an input jump): it is the event
             return ta, Xa
         tb, fb, Xb = t_right, f(X_right, t_right), X_right
         width = tb - ta
-        t_est = self._hermite_root(ta, Xa, Za, tb, X_right, Z_right, U, f, fa, fb)
+        t_est = self._hermite_root(ta, Xa, Za, tb, X_right, Z_right, U, f_many, fa, fb)
         if t_est is not None:
+            # a bracket [t_lo, t_hi] of width delta..2*delta about the estimate, both ends from one IDAS call
             delta = max(self.options.time_tol * max(1.0, abs(run.log.t_segment + tb)), 1e-7 * width)
-            t_lo, t_hi = max(ta, t_est - delta), min(tb, t_est + delta)
-            X_hi = at(t_hi) if t_hi < tb else X_right
+            t_hi = min(tb, t_est + delta)
+            narrow = max(1, math.ceil(math.log2((t_hi - ta) / (2 * delta))))
+            t_lo = t_hi - (t_hi - ta) * 2.0**-narrow
+            X_lo, X_hi = self._bracket(run, Xa, Za, U, ta, t_hi, narrow)
             f_hi = f(X_hi, t_hi)
             if f_hi < 0:
-                tb, fb, Xb = t_hi, f_hi, X_hi
-                if t_lo <= ta:
-                    return tb, Xb
-                f_lo = f(at(t_lo), t_lo)
+                f_lo = f(X_lo, t_lo)
                 if f_lo >= 0:
-                    return tb, Xb
-                tb, fb = t_lo, f_lo  # crossed earlier than the interpolant said
-                Xb = at(t_lo)
+                    return t_hi, X_hi
+                tb, fb, Xb = t_lo, f_lo, X_lo  # crossed earlier than the interpolant said
             else:
                 ta, fa = t_hi, f_hi
         return self._illinois(run, left, (ta, fa), (tb, fb, Xb), U, f)
 
-    def _hermite_root(self, ta: float, Xa: np.ndarray, Za: np.ndarray, tb: float, Xb: np.ndarray, Zb: np.ndarray,
-                      U: np.ndarray, f: Callable[[np.ndarray, float], float], fa: float, fb: float) -> float | None:
-        """Where the smallest guard crosses on the cubic Hermite interpolant of the states; None if it does not."""
-        ode = self._ode()
-        h = tb - ta
-        da = ode(ta, Xa, Za, U)[0].ravel() * h
-        db = ode(tb, Xb, Zb, U)[0].ravel() * h
+    def _bracket(self, run: _Run, X: np.ndarray, Z: np.ndarray, U: np.ndarray, ta: float, tb: float,
+                 narrow: int) -> tuple[np.ndarray, np.ndarray]:
+        """The states at tb - (tb - ta) * 2**-narrow and at tb, integrating from (ta, X, Z) in one IDAS call.
 
-        def state(s: float) -> np.ndarray:  # s in [0, 1]
-            h00, h10, h01, h11 = 2 * s**3 - 3 * s**2 + 1, s**3 - 2 * s**2 + s, -2 * s**3 + 3 * s**2, s**3 - s**2
-            X = h00 * Xa + h10 * da + h01 * Xb + h11 * db
-            X[self.machine.i_mode], X[self.machine.i_brake] = Xa[self.machine.i_mode], Xa[self.machine.i_brake]
+        When that call fails, each is integrated on its own (:meth:`_call`, with its retries).
+        """
+        built = len(self._integrators)
+        try:
+            out = self.stepper(2, False, narrow)(X, Z, _params(ta, tb - ta, U))
+            run.stats["location_calls"] += 1
+            return out[0][:, 0].copy(), out[0][:, 1].copy()
+        except RuntimeError:
+            run.stats["failed_calls"] += 1
+        finally:
+            run.stats["integrators_built"] += len(self._integrators) - built
+        t_lo = tb - (tb - ta) * 2.0**-narrow
+        return (self._call(run, 1, X, Z, U, ta, t_lo - ta, location=True)[0][:, 0],
+                self._call(run, 1, X, Z, U, ta, tb - ta, location=True)[0][:, 0])
+
+    def _hermite_root(self, ta: float, Xa: np.ndarray, Za: np.ndarray, tb: float, Xb: np.ndarray, Zb: np.ndarray,
+                      U: np.ndarray, f_many: Callable[[np.ndarray, np.ndarray], np.ndarray], fa: float,
+                      fb: float) -> float | None:
+        """Where the smallest guard first crosses on the cubic Hermite interpolant of the states; None if not found.
+
+        ``f_many`` is the guard (crossed below 0) at states and times given as
+        arrays. The first crossing is bracketed by two rounds of 32 points on
+        the interpolant (each one call of the guard), then found by regula
+        falsi (Illinois) in the bracket left.
+        """
+        h = tb - ta
+        rates = self._kernels["ode"](2, np.array([ta, tb]), np.column_stack([Xa, Xb]), np.column_stack([Za, Zb]), U)[0]
+        ends = np.column_stack([Xa, rates[:, 0] * h, Xb, rates[:, 1] * h])
+        i_mode, i_brake = self.machine.i_mode, self.machine.i_brake
+
+        def states(s: np.ndarray) -> np.ndarray:  # s in [0, 1]; states as columns
+            s2 = s * s
+            s3 = s2 * s
+            X = ends @ np.array([2 * s3 - 3 * s2 + 1, s3 - 2 * s2 + s, 3 * s2 - 2 * s3, s3 - s2])
+            X[i_mode], X[i_brake] = Xa[i_mode], Xa[i_brake]
             return X
 
-        s, _, converged = illinois(lambda s: (f(state(s), ta + s * h), None), 0.0, fa, 1.0, fb, None,
-                                   0.1 * self.options.time_tol / h, clamp=1e-3)
-        return ta + s * h if converged else None
+        lo, f_lo, hi, f_hi = 0.0, fa, 1.0, fb
+        for _ in range(2):
+            s = lo + (hi - lo) * _ROOT_GRID
+            g = f_many(states(s), ta + s * h)
+            below = np.flatnonzero(g < 0)
+            if below.size:
+                k = int(below[0])
+                hi, f_hi = float(s[k]), float(g[k])
+                if k:
+                    lo, f_lo = float(s[k - 1]), float(g[k - 1])
+            else:
+                lo, f_lo = float(s[-1]), float(g[-1])
 
-    def _ode(self) -> BufferedFunction:
-        key: tuple[Any, ...] = ("ode",)
-        f = self._buffered.get(key)
-        if f is None:
-            ts, Xs, Zs, Us = (ca.SX.sym(n, k) for n, k in (("t", 1), ("X", self.nx), ("Z", 2), ("U", self.nu)))
-            f = self._buffered[key] = BufferedFunction(
-                ca.Function("plant_ode", [ts, Xs, Zs, Us], [self.model.dae(ts, Xs, Zs, Us)[0]]))
-        return f
+        def at(s: float) -> tuple[float, None]:
+            return float(f_many(states(np.array([s])), np.array([ta + s * h]))[0]), None
+
+        s_root, _, converged = illinois(at, lo, f_lo, hi, f_hi, None, 0.1 * self.options.time_tol / h, clamp=1e-3)
+        return ta + s_root * h if converged else None
 
     def _illinois(self, run: _Run, left: tuple[float, np.ndarray, np.ndarray], a: tuple[float, float],
                   b: tuple[float, float, np.ndarray], U: np.ndarray,
@@ -688,7 +770,7 @@ class HybridSimulator:
         try:
             for calc_ic in (False, True):
                 try:
-                    out = self.stepper(n, calc_ic)(X, Z, (pos, h), np.tile(U, n))
+                    out = self.stepper(n, calc_ic)(X, Z, _params(pos, h, U))
                     run.stats["location_calls" if location else "integrator_calls"] += 1
                     return out[0].copy(), out[1].copy()
                 except RuntimeError as exc:
@@ -739,28 +821,12 @@ class HybridSimulator:
         m["a_x"] = info["a_x"]
         return m
 
-    def _output_block(self) -> BufferedFunction:
-        """Every output and the stored energy on ``_BLOCK`` rows."""
-        key = ("outputs", _BLOCK)
-        f = self._buffered.get(key)
-        if f is None:
-            f = self._buffered[key] = BufferedFunction(self._stacked.map(_BLOCK, "serial"))
-        return f
-
     def _result(self, run: _Run, success: bool, message: str) -> SimulationResult:
         n = run.row
         names = self.model.state_names
         Xo, Uo, To = run.Xo[:, :n], run.Uo[:, :n], run.To[:n]
         sig: dict[str, np.ndarray] = {"t": np.asarray(run.grid[:n], dtype=float)}
-        table = np.zeros((len(self._output_names), n))
-        block = self._output_block()
-        views = [block.arg(i) for i in range(3)]
-        for a in range(0, n, _BLOCK):
-            b = min(n, a + _BLOCK)
-            for view, arr in zip(views, (To[None, :], Xo, Uo)):
-                view[:, : b - a] = arr[:, a:b]
-                view[:, b - a:] = arr[:, b - 1:b]  # a short last block repeats its last row
-            table[:, a:b] = block.evaluate()[0][:, : b - a]
+        table = self._kernels["outputs"](n, To, Xo, Uo)[0] if n else np.zeros((len(self._output_names), 0))
         vals = dict(zip(self._output_names, table))
         stored = vals.pop("E_stored")
         sig.update(vals)
@@ -829,17 +895,18 @@ def illinois(evaluate: Callable[[float], tuple[float, Any]], a: float, fa: float
     return b, payload, b - a <= width
 
 
-def _call_size(n: int, up: bool = False) -> int:
-    """``n`` rounded to one of few sizes (1..16, then 2**k and 1.5 * 2**k), down or ``up``.
+def _params(pos: float, h: float, U: np.ndarray) -> np.ndarray:
+    """The integrators' parameter vector: segment time at the call's start [s], step [s], the inputs' piece."""
+    p = np.empty(2 + len(U))
+    p[0], p[1], p[2:] = pos, h, U
+    return p
 
-    Integrators and mapped functions are built once per size, so a run that
-    splits its stretches at many different points builds some 40 of each at most.
-    """
-    if n <= 16:
-        return n
-    p = 1 << (n.bit_length() - 1)
-    sizes = (p, p * 3 // 2, 2 * p)
-    return min(s for s in sizes if s >= n) if up else max(s for s in sizes if s <= n)
+
+_ROOT_GRID = np.linspace(0.0, 1.0, 34)[1:-1]
+"""Where a round of the crossing's estimate looks at the interpolant (fractions of the bracket)."""
+
+_DIP_POINTS = np.linspace(0.0, 1.0, 10)[1:-1, None]
+"""Where the interpolant of the smallest guard is looked at between two detection points (fractions)."""
 
 
 def _round_significant(values: np.ndarray, digits: int = 12) -> np.ndarray:
@@ -848,10 +915,6 @@ def _round_significant(values: np.ndarray, digits: int = 12) -> np.ndarray:
     decimals = np.clip(digits - 1 - mag, 0, 22)
     scale = 10.0 ** decimals
     return np.where(values == 0, 0.0, np.round(values * scale) / scale)
-
-
-_BLOCK = 1024
-"""Output rows evaluated per call of the mapped output function."""
 
 
 def _is_sample(t: float, sample_time: float | None) -> bool:
