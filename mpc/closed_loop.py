@@ -203,6 +203,7 @@ def build_step(scn: Scenario, name: str = "tiremodel_mpc") -> tuple[Any, str]:
                             f"{scn.controller_type!r}", scn.file, "controller.type")
     python = replace(scn, controller={**scn.controller, "implementation": Implementation.PYTHON.value})
     loop, ctl, _, design = build_controller(python)
+    design = design.rsplit(", ", 1)[0] + ", the step as C"  # not the Python implementation it was built from
     try:
         return ControlStep(loop.observer, loop.estimator, ctl, loop.headroom, name), design
     except TireModelError as exc:
