@@ -162,7 +162,7 @@ class ControlStep:
         code = code.replace(limit, f"p.max_iter = {self.name}_qp_budget;")
         first = code.index("\n#include")
         code = code[:first] + f"\nstatic long long {self.name}_qp_iterations, {self.name}_qp_budget;" + code[first:]
-        return code + self._step_source()
+        return code + self._step_source() + CONTEXT_SIZE_C.format(name=self.name)
 
     @property
     def functions(self) -> list[ca.Function]:
@@ -386,7 +386,7 @@ Build: `make` (libraries `lib{name}.a`, `lib{name}.so`; `CFLAGS` defaults to `-O
 def build(step: ControlStep) -> CompiledLibrary:
     """The step compiled into a shared library, from the cache when it was built before (module docstring)."""
     code = step.c_source().replace(f'#include "{step.name}.h"', step.header())
-    return compile_source(step.name, code + CONTEXT_SIZE_C.format(name=step.name))
+    return compile_source(step.name, code)
 
 
 def export(step: ControlStep, directory: str | Path, *, scenario: str = "", design: str = "") -> list[Path]:
@@ -400,7 +400,7 @@ def export(step: ControlStep, directory: str | Path, *, scenario: str = "", desi
     known = ("N [N], mu_s, mu_k: the true road (this is the oracle, road = \"known\")" if step.known_road
              else "N, mu_s, mu_k are not read (road = \"estimated\": the grip is estimated)")
     files = {
-        f"{step.name}.c": step.c_source() + CONTEXT_SIZE_C.format(name=step.name),
+        f"{step.name}.c": step.c_source(),
         f"{step.name}.h": step.header(),
         "Makefile": MAKEFILE.format(name=step.name, scenario=scenario or "a scenario"),
         "README.md": README.format(

@@ -27,6 +27,7 @@ from pathlib import Path
 import casadi as ca
 
 from .errors import TireModelError
+from .units import cache_home
 
 __all__ = ["CompilerError", "CompiledLibrary", "cache_dir", "compile_library", "compile_source", "count_request",
            "generate_c"]
@@ -71,8 +72,7 @@ def cache_dir() -> Path:
     explicit = os.environ.get("TIREMODEL_CACHE_DIR")
     if explicit:
         return Path(explicit)
-    base = Path(os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache")
-    return base / "tiremodel" / "compiled"
+    return cache_home() / "compiled"
 
 
 def count_request(name: str, key: str) -> int:

@@ -97,8 +97,9 @@ def _registry() -> pint.UnitRegistry:
     return registry
 
 
-def _cache_base() -> Path:
-    """The toolkit's cache directory (pint's definitions and the memo of its verdicts)."""
+def cache_home() -> Path:
+    """The toolkit's cache directory, ``$XDG_CACHE_HOME/tiremodel`` (``~/.cache/tiremodel``): pint's definitions,
+    the memo of its verdicts, and the compiled libraries (:mod:`tiremodel.compiler`)."""
     return Path(os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache") / "tiremodel"
 
 
@@ -113,7 +114,7 @@ def _cached_registry(pint: Any) -> pint.UnitRegistry:
     import shutil
     import tempfile
 
-    base = _cache_base()
+    base = cache_home()
     cache = base / f"pint-{pint.__version__}"
     try:
         if cache.is_dir():
@@ -341,7 +342,7 @@ def _memo_path() -> tuple[Path, str] | None:
     except (OSError, ValueError, ImportError):
         return None
     version = infos[0].name[len("pint-"):-len(".dist-info")]
-    return _cache_base() / f"pint-{version}.verdicts", digest.hexdigest()
+    return cache_home() / f"pint-{version}.verdicts", digest.hexdigest()
 
 
 def _read_memo(path: Path, fingerprint: str) -> dict[str, Any]:
