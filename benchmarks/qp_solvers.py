@@ -78,12 +78,13 @@ class Recorder:
         self.qp = qp
         self.calls: list[dict[str, np.ndarray]] = []
 
-    def __call__(self, **args):
-        self.calls.append({k: np.array(v, dtype=float, copy=True).ravel() for k, v in args.items() if v is not None})
-        return self.qp(**args)
-
-    def stats(self):
-        return self.qp.stats()
+    def __call__(self, solver, **args):
+        call = {k: np.array(v, dtype=float, copy=True).ravel() for k, v in args.items()
+                if v is not None and k not in ("lam", "max_iter")}
+        if args.get("lam") is not None:
+            call["lam_x0"], call["lam_g0"] = (np.array(v, dtype=float, copy=True).ravel() for v in args["lam"])
+        self.calls.append(call)
+        return self.qp(solver, **args)
 
 
 def record(scn):

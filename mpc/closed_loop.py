@@ -157,11 +157,13 @@ def build_controller(scn: Scenario) -> tuple[Any, Any, float, str]:
                 torque_rate_limit=cfg.get("torque_rate_limit"), widths=widths,
                 qp_solver=cfg.get("qp_solver", "qrqp"), iterations=cfg.get("iterations", 1),
                 max_solve_time=cfg.get("max_solve_time"), max_qp_iterations=cfg.get("max_qp_iterations", 40),
+                qp_retry=cfg.get("qp_retry", "ipm"), max_warm_iterations=cfg.get("max_warm_iterations", MPCConfig.max_warm_iterations),
             )
             implementation = Implementation.parse(cfg.get("implementation", Implementation.PYTHON.value))
             ctl: Any = TractionMPC(own, scn.vehicle, config)
             design = f"MPC: horizon {config.horizon}, sample {sample_time * 1e3:g} ms, " \
-                     f"traction margin {config.traction_margin:g}, QP {config.qp_solver} (at most " \
+                     f"traction margin {config.traction_margin:g}, QP {config.qp_solver}" \
+                     f"{', retry ' + config.cold_solver if config.cold_solver != config.qp_solver else ''} (at most " \
                      f"{config.max_qp_iterations} iterations), road {road.value}, {implementation.value}"
         else:
             cycle = CycleConfig(cfg.get("dump_fraction", 0.5), cfg.get("reapply_fraction", 0.9),

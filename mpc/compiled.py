@@ -8,15 +8,17 @@ the same CasADi functions those classes evaluate are fused into
 
 - ``<name>_prepare(memory, input) -> (action, lo, hi, w, p0, lbx, ubx, lbg, ubg, sample, belief, memory')``:
   observer, estimator and :attr:`TractionMPC.prepare`;
-- ``<name>_qp_data`` and ``<name>_qp``: :attr:`TractionMPC.qp_data` and its
-  conic solver (qrqp, which CasADi generates to C), whose iteration limit
-  is the sample's budget left (``max_qp_iterations`` for all its solves);
+- ``<name>_qp_data`` and the QP solvers: :attr:`TractionMPC.qp_data`, qrqp
+  for the warm start (CasADi generates it to C; its iteration limit is the
+  sample's budget left, ``max_qp_iterations`` for all its solves) and the
+  interior point of :mod:`mpc.ipm` (``<name>_step_ipm_setup``, ``_iteration``,
+  ``_finish``, looped by the step) for the retry;
 - ``<name>_finish``: :attr:`TractionMPC.finish`;
 - ``<name>_start() -> memory``: the memory of a new run;
 
 generated to one C file with a step function (:data:`STEP_C`) that runs the
 real-time iterations between them exactly as :meth:`TractionMPC.__call__` does
-(the warm start, the cold retry, the shifted plan on failure). The file needs
+(the warm start, the retry, the shifted plan on failure). The file needs
 neither Python nor CasADi: ``tiremodel codegen`` exports it with a header, a
 Makefile and a README (:func:`export`); :class:`CompiledLoop` compiles it with
 the system C compiler (cached on disk by the hash of the code,
@@ -52,7 +54,7 @@ from tiremodel.errors import TireModelError
 
 from .estimator import Belief, FrictionEstimator, SlipObserver
 from .measurement import Sensors
-from .traction import QP_FEASIBILITY, SolveRecord, TractionMPC, qrqp, warm_share
+from .traction import IPM, QP_FEASIBILITY, SolveRecord, TractionMPC, qrqp
 
 __all__ = ["Status", "ControlStep", "CompiledLoop", "export", "INPUTS", "OUTPUTS"]
 
@@ -97,9 +99,9 @@ class ControlStep:
 
     def __init__(self, observer: SlipObserver, estimator: FrictionEstimator | None, mpc: TractionMPC,
                  headroom: float, name: str = "tiremodel_mpc") -> None:
-        if mpc.config.qp_solver != "qrqp":
-            raise TireModelError(f"controller.qp_solver: the compiled controller needs \"qrqp\" (the QP solver CasADi "
-                                 f"generates to C), not {mpc.config.qp_solver!r}")
+        if mpc.config.qp_solver not in ("qrqp", IPM):
+            raise TireModelError(f"controller.qp_solver: the compiled controller needs \"qrqp\" or \"ipm\" (the QP "
+                                 f"solvers that generate to C), not {mpc.config.qp_solver!r}")
         if mpc.config.max_solve_time is not None:
             raise TireModelError("controller.max_solve_time: the compiled controller's budget is max_qp_iterations "
                                  "(a wall-clock budget is the Python implementation's)")
@@ -144,30 +146,37 @@ class ControlStep:
         self.start = ca.Function(f"{name}_step_start", [], [ca.DM(start)], [], ["memory"])
         self.qp_data = _wrap(mpc.qp_data, f"{name}_step_qpdata")
         self.check = _wrap(mpc.qp_violation, f"{name}_step_qpcheck")
-        self.qp = qrqp(f"{name}_step_qpsolve", mpc.conic, mpc.config.max_qp_iterations)
+        self.qp = None if mpc.conic is None else qrqp(f"{name}_step_qpsolve", mpc.conic, mpc.config.max_qp_iterations)
+        self.ipm = None if mpc.ipm is None else [_wrap(f, f"{name}_step_ipm_{part}") for f, part in
+                                                  ((mpc.ipm.setup, "setup"), (mpc.ipm.iteration, "iteration"),
+                                                   (mpc.ipm.finish, "finish"))]
 
     def c_source(self) -> str:
         """The whole controller as one C file: the generated functions and the step (module docstring)."""
         with tempfile.TemporaryDirectory(prefix="tiremodel-step-") as tmp:
             code = generate_c(self.functions, self.name, Path(tmp)).read_text()
-        # qrqp's iteration count is a local of the generated solver: hand it to the step
-        marker = "d_qp.iter_count = d.iter;"
-        if code.count(marker) != 1:
-            raise TireModelError("the generated QP solver has no single iteration count to report (CasADi changed?)")
-        code = code.replace(marker, marker + f" {self.name}_qp_iterations = d.iter;")
-        # and its iteration limit is the sample's budget left, set by the step before each solve
-        limit = f"p.max_iter = {self.mpc.config.max_qp_iterations};"
-        if code.count(limit) != 1:
-            raise TireModelError("the generated QP solver has no single iteration limit to set (CasADi changed?)")
-        code = code.replace(limit, f"p.max_iter = {self.name}_qp_budget;")
-        first = code.index("\n#include")
-        code = code[:first] + f"\nstatic long long {self.name}_qp_iterations, {self.name}_qp_budget;" + code[first:]
+        if self.qp is not None:
+            # qrqp's iteration count is a local of the generated solver: hand it to the step
+            marker = "d_qp.iter_count = d.iter;"
+            if code.count(marker) != 1:
+                raise TireModelError("the generated QP solver has no single iteration count to report (CasADi changed?)")
+            code = code.replace(marker, marker + f" {self.name}_qp_iterations = d.iter;")
+            # and its iteration limit is the sample's budget left, set by the step before each solve
+            limit = f"p.max_iter = {self.mpc.config.max_qp_iterations};"
+            if code.count(limit) != 1:
+                raise TireModelError("the generated QP solver has no single iteration limit to set (CasADi changed?)")
+            code = code.replace(limit, f"p.max_iter = {self.name}_qp_budget;")
+            first = code.index("\n#include")
+            code = code[:first] + f"\nstatic long long {self.name}_qp_iterations, {self.name}_qp_budget;" + code[first:]
+        if self.mpc.ipm is not None:
+            code = _optimise_lightly(code, self.mpc.ipm.iteration.name())
         return code + self._step_source() + CONTEXT_SIZE_C.format(name=self.name)
 
     @property
     def functions(self) -> list[ca.Function]:
         """The generated functions."""
-        return [self.prepare, self.qp_data, self.qp, self.check, self.finish, self.start]
+        return [self.prepare, self.qp_data, *([self.qp] if self.qp is not None else []), *(self.ipm or []),
+                self.check, self.finish, self.start]
 
     def header(self) -> str:
         """``<name>.h``: the context, the status codes and the two calls."""
@@ -175,24 +184,57 @@ class ControlStep:
 
     def _sizes(self) -> dict[str, Any]:
         mpc = self.mpc
+        cfg = mpc.config
         funcs = self.functions
-        conic = self.qp
-        return dict(
+        sizes = dict(
             name=self.name, NAME=self.name.upper(), n_mem=self.n_memory, n_w=mpc.n_w, n_g=mpc.n_g, n_p0=mpc.n_p0,
             n_in=len(INPUTS), n_out=len(OUTPUTS), n_sample=TractionMPC.N_SAMPLE,
             nnz_h=mpc.qp_data.sparsity_out(0).nnz(), nnz_a=mpc.qp_data.sparsity_out(2).nnz(),
             sz_arg=max(f.sz_arg() for f in funcs), sz_res=max(f.sz_res() for f in funcs),
             sz_iw=max(f.sz_iw() for f in funcs), sz_w=max(f.sz_w() for f in funcs),
-            iterations=mpc.config.iterations, n_qp_in=conic.n_in(), feasibility=repr(QP_FEASIBILITY),
-            warm_share=warm_share(mpc.config.max_qp_iterations), max_qp=mpc.config.max_qp_iterations,
-            has_lam=self.slices["mpc"].start + 1,
-            **{f"qin_{n}": conic.index_in(n) for n in conic.name_in()},
-            **{f"qout_{n}": conic.index_out(n) for n in conic.name_out()},
+            iterations=cfg.iterations, feasibility=repr(QP_FEASIBILITY),
+            max_warm=cfg.max_warm_iterations, max_qp=cfg.max_qp_iterations,
+            has_lam=self.slices["mpc"].start + 1, warm_first=int(self.qp is not None),
+            n_ipm_state=mpc.ipm.layout.n_state if mpc.ipm else 1, n_ipm_data=mpc.ipm.layout.n_data if mpc.ipm else 1,
+            ipm_tolerance=repr(mpc.ipm.options.tolerance) if mpc.ipm else "0.0",
             inputs=", ".join(INPUTS), outputs=", ".join(OUTPUTS),
         )
+        if self.qp is not None:
+            conic = self.qp
+            sizes.update(n_qp_in=conic.n_in(), **{f"qin_{n}": conic.index_in(n) for n in conic.name_in()},
+                         **{f"qout_{n}": conic.index_out(n) for n in conic.name_out()})
+        return sizes
 
     def _step_source(self) -> str:
-        return STEP_C.format(**self._sizes())
+        sizes = self._sizes()
+        sizes["qrqp_solve"] = QRQP_SOLVE_C.format(**sizes) if self.qp is not None else ""
+        sizes["ipm_solve"] = IPM_SOLVE_C.format(**sizes) if self.ipm is not None else ""
+        sizes["cold_solve"] = (f"flag = {self.name}_ipm_solve(c, &iterations, &capped);" if self.ipm is not None
+                               else f"flag = {self.name}_qrqp_solve(c, 0, &iterations, &capped);")
+        sizes["warm_solve"] = (f"flag = {self.name}_qrqp_solve(c, 1, &iterations, &capped);" if self.qp is not None
+                               else "flag = 1;")
+        return STEP_C.format(**sizes)
+
+
+LIGHT_OPTIMISATION = ("#if defined(__GNUC__) && !defined(__clang__)\n#pragma GCC push_options\n"
+                      "#pragma GCC optimize (\"Og\", \"fp-contract=off\")\n#endif\n")
+LIGHT_OPTIMISATION_END = "#if defined(__GNUC__) && !defined(__clang__)\n#pragma GCC pop_options\n#endif\n"
+
+
+def _optimise_lightly(code: str, function: str) -> str:
+    """``code`` with the generated C function of CasADi function ``function`` compiled at GCC's ``-Og``.
+
+    The interior point's iteration is some 24 000 lines of straight-line
+    code: GCC takes 10 to 20 s over it at ``-O2``, 3 s at ``-Og``, for
+    a step 20 % slower (13 against 11 us); the rest of the file keeps the
+    caller's flags. Other compilers ignore it.
+    """
+    marker = f"/* {function}:("
+    if code.count(marker) != 1:
+        raise TireModelError(f"the generated code has no single definition of {function} (CasADi changed?)")
+    start = code.index(marker)
+    end = code.index("\n}\n", start) + 3
+    return code[:start] + LIGHT_OPTIMISATION + code[start:end] + LIGHT_OPTIMISATION_END + code[end:]
 
 
 def _wrap(f: ca.Function, name: str) -> ca.Function:
@@ -205,7 +247,7 @@ HEADER_H = """\
 /* {name}: the traction-control / ABS MPC's whole control step, generated by tiremodel.
  *
  * Plain C, no dependence on Python or on the CasADi runtime, no allocation. One context per wheel;
- * call the step of every context from one thread (the generated QP solver's iteration count and limit
+ * call the step of every context from one thread (the generated qrqp solver's iteration count and limit
  * are file-level statics).
  */
 #ifndef {NAME}_H
@@ -225,6 +267,7 @@ typedef struct {{
   double p[{n_p0} + {n_w}], lbx[{n_w}], ubx[{n_w}], lbg[{n_g}], ubg[{n_g}];
   double h[{nnz_h}], g[{n_w}], a[{nnz_a}], lba[{n_g}], uba[{n_g}];
   double sample[{n_sample}], report[8];
+  double ipm_state[{n_ipm_state}], ipm_next[{n_ipm_state}], ipm_data[{n_ipm_data}];
   const double *arg[{sz_arg}];
   double *res[{sz_res}];
   long long iw[{sz_iw} + 1];
@@ -252,6 +295,7 @@ static int {name}_all_finite(const double *v, int n) {{
   return 1;
 }}
 
+{qrqp_solve}{ipm_solve}
 void {name}_init({name}_context *c) {{
   c->res[0] = c->memory;
   {name}_step_start(c->arg, c->res, c->iw, c->work, 0);
@@ -268,7 +312,7 @@ int {name}_step({name}_context *c, const double in[{n_in}], double out[{n_out}])
   c->res[11] = c->sample; c->res[12] = c->report; c->res[13] = c->partial;
   if ({name}_step_prepare(c->arg, c->res, c->iw, c->work, 0)) return {NAME}_ERROR;
   if (action == 0.0) {{
-    warm = c->partial[{has_lam}] != 0.0;
+    warm = c->partial[{has_lam}] != 0.0 && {warm_first};
     for (k = 0; k < {iterations} && ok != 0.0; ++k) {{
       int i;
       for (i = 0; i < {n_w}; ++i) c->p[{n_p0} + i] = c->w[i];
@@ -276,21 +320,10 @@ int {name}_step({name}_context *c, const double in[{n_in}], double out[{n_out}])
       c->res[0] = c->h; c->res[1] = c->g; c->res[2] = c->a; c->res[3] = c->lba; c->res[4] = c->uba;
       if ({name}_step_qpdata(c->arg, c->res, c->iw, c->work, 0)) return {NAME}_ERROR;
       ok = 0.0;
-      for (attempt = warm ? 0 : 1; attempt < 2; ++attempt) {{  /* the warm start, then a cold one */
-        for (i = 0; i < {n_qp_in}; ++i) c->arg[i] = 0;
-        c->arg[{qin_h}] = c->h; c->arg[{qin_g}] = c->g; c->arg[{qin_a}] = c->a;
-        c->arg[{qin_lba}] = c->lba; c->arg[{qin_uba}] = c->uba; c->arg[{qin_lbx}] = c->lbx; c->arg[{qin_ubx}] = c->ubx;
-        c->arg[{qin_x0}] = c->w;
-        if (attempt == 0) {{ c->arg[{qin_lam_x0}] = c->lam_x; c->arg[{qin_lam_a0}] = c->lam_a; }}
-        c->res[{qout_x}] = c->w_new; c->res[{qout_cost}] = 0;
-        c->res[{qout_lam_a}] = c->lam_a_new; c->res[{qout_lam_x}] = c->lam_x_new;
+      for (attempt = warm ? 0 : 1; attempt < 2; ++attempt) {{  /* the warm start, then the retry */
         if (iterations >= {max_qp}) {{ capped = 1; break; }}  /* the sample's budget is spent */
-        {name}_qp_iterations = 0;
-        {name}_qp_budget = {max_qp} - iterations;
-        if (attempt == 0 && {name}_qp_budget > {warm_share}) {name}_qp_budget = {warm_share};  /* leave a cold retry */
-        flag = {name}_step_qpsolve(c->arg, c->res, c->iw, c->work, 0);
-        iterations += {name}_qp_iterations;
-        if ({name}_qp_iterations >= {name}_qp_budget && flag != 0) capped = 1;
+        if (attempt == 0) {{ {warm_solve} }} else {{ {cold_solve} }}
+        if (flag < 0) return {NAME}_ERROR;
         if (flag == 0 && {name}_all_finite(c->w_new, {n_w})) {{
           /* an answer that breaks the QP's own constraints is no answer (qrqp may say success) */
           c->arg[0] = c->p; c->arg[1] = c->lbg; c->arg[2] = c->ubg; c->arg[3] = c->lbx; c->arg[4] = c->ubx;
@@ -302,7 +335,7 @@ int {name}_step({name}_context *c, const double in[{n_in}], double out[{n_out}])
       if (ok == 0.0) break;
       for (i = 0; i < {n_w}; ++i) {{ c->w[i] = c->w_new[i]; c->lam_x[i] = c->lam_x_new[i]; }}
       for (i = 0; i < {n_g}; ++i) c->lam_a[i] = c->lam_a_new[i];
-      warm = 1;
+      warm = {warm_first};
     }}
   }}
   c->arg[0] = c->partial; c->arg[1] = c->sample; c->arg[2] = &action; c->arg[3] = &lo; c->arg[4] = &hi;
@@ -319,6 +352,56 @@ int {name}_step({name}_context *c, const double in[{n_in}], double out[{n_out}])
   else if (ok != 0.0) status = {NAME}_OK;
   else status = capped ? {NAME}_CAPPED : {NAME}_FALLBACK;
   return status;
+}}
+"""
+
+QRQP_SOLVE_C = """
+/* qrqp on the QP in the context, from its warm start (warm) or cold, within the sample's budget left:
+ * 0 solved, 1 not, -1 an internal failure */
+static int {name}_qrqp_solve({name}_context *c, int warm, long long *iterations, int *capped) {{
+  int i, flag;
+  for (i = 0; i < {n_qp_in}; ++i) c->arg[i] = 0;
+  c->arg[{qin_h}] = c->h; c->arg[{qin_g}] = c->g; c->arg[{qin_a}] = c->a;
+  c->arg[{qin_lba}] = c->lba; c->arg[{qin_uba}] = c->uba; c->arg[{qin_lbx}] = c->lbx; c->arg[{qin_ubx}] = c->ubx;
+  c->arg[{qin_x0}] = c->w;
+  if (warm) {{ c->arg[{qin_lam_x0}] = c->lam_x; c->arg[{qin_lam_a0}] = c->lam_a; }}
+  c->res[{qout_x}] = c->w_new; c->res[{qout_cost}] = 0;
+  c->res[{qout_lam_a}] = c->lam_a_new; c->res[{qout_lam_x}] = c->lam_x_new;
+  {name}_qp_iterations = 0;
+  {name}_qp_budget = {max_qp} - *iterations;
+  if (warm && {name}_qp_budget > {max_warm}) {name}_qp_budget = {max_warm};  /* leave the retry the rest */
+  flag = {name}_step_qpsolve(c->arg, c->res, c->iw, c->work, 0);
+  *iterations += {name}_qp_iterations;
+  if ({name}_qp_iterations >= {name}_qp_budget && flag != 0) *capped = 1;
+  return flag != 0;
+}}
+"""
+
+IPM_SOLVE_C = """
+/* the interior point (tiremodel.mpc.ipm) on the QP in the context, within the sample's budget left:
+ * 0 converged, 1 not, -1 an internal failure */
+static int {name}_ipm_solve({name}_context *c, long long *iterations, int *capped) {{
+  double residual;
+  long long budget = {max_qp} - *iterations, done = 0;
+  int i;
+  c->arg[0] = c->h; c->arg[1] = c->g; c->arg[2] = c->a; c->arg[3] = c->lba; c->arg[4] = c->uba;
+  c->arg[5] = c->lbx; c->arg[6] = c->ubx; c->arg[7] = c->w;
+  c->res[0] = c->ipm_state; c->res[1] = c->ipm_data;
+  if ({name}_step_ipm_setup(c->arg, c->res, c->iw, c->work, 0)) return -1;
+  for (;;) {{
+    c->arg[0] = c->ipm_state; c->arg[1] = c->ipm_data; c->res[0] = c->ipm_next; c->res[1] = &residual;
+    if ({name}_step_ipm_iteration(c->arg, c->res, c->iw, c->work, 0)) return -1;
+    if (residual <= {ipm_tolerance} || done >= budget) break;
+    for (i = 0; i < {n_ipm_state}; ++i) c->ipm_state[i] = c->ipm_next[i];
+    ++done;
+  }}
+  *iterations += done;
+  c->arg[0] = c->ipm_state; c->arg[1] = c->ipm_data;
+  c->res[0] = c->w_new; c->res[1] = c->lam_x_new; c->res[2] = c->lam_a_new;
+  if ({name}_step_ipm_finish(c->arg, c->res, c->iw, c->work, 0)) return -1;
+  if (residual <= {ipm_tolerance}) return 0;
+  *capped = 1;
+  return 1;
 }}
 """
 
@@ -355,8 +438,8 @@ Generated by `tiremodel codegen {scenario}` (tiremodel, CasADi {casadi}) for tha
 vehicle and `[controller]`: {design}.
 
 The whole control step of one sample: the slip observer, {estimator}the MPC's
-bounds, rollout and real-time iteration (a sparse QP solved by qrqp, a warm start and one cold
-retry per iteration, {iterations} iteration(s) per sample, at most {max_qp} QP iterations per sample in all), and the fallback to the shifted previous plan. C99, no Python, no CasADi runtime,
+bounds, rollout and real-time iteration (a sparse QP {solver}, {iterations} iteration(s) per sample, at most
+{max_qp} QP iterations per sample in all), and the fallback to the shifted previous plan. C99, no Python, no CasADi runtime,
 no allocation: the context holds everything.
 
 ```c
@@ -373,7 +456,7 @@ Inputs (SI): t [s], Omega [rad/s] the wheel speed, V_x [m/s] the hub speed, a_x 
 acceleration, demand [N*m] the driver's torque (negative brakes); {known}.
 Outputs: torque [N*m], mu_s_est, mu_k_est, ask (the static coefficient planned with), mu_s_lower,
 mu_s_upper, V_x_hat [m/s], slipping (0/1), qp_iterations, breakaways, capped (0/1: a QP of the
-sample was cut at its iteration cap; the cold retry may still have solved it).
+sample was cut at its iteration cap; the retry may still have solved it).
 Status: 0 the QP's plan, 1 the recovery move of a slipping tire, 2 the QP failed and the shifted
 previous plan is applied, 3 the QP was cut at its iteration cap (the shifted plan), 4 a non-finite
 input (the fallback), -1 an internal failure (the torque is not set).
@@ -396,7 +479,13 @@ def export(step: ControlStep, directory: str | Path, *, scenario: str = "", desi
     sizes = step._sizes()
     ctx_bytes = 8 * (2 * sizes["n_mem"] + 6 * sizes["n_w"] + 4 * sizes["n_g"] + sizes["n_p0"] + sizes["nnz_h"]
                      + sizes["nnz_a"] + sizes["n_sample"] + 8 + sizes["sz_arg"] + sizes["sz_res"]
-                     + sizes["sz_iw"] + sizes["sz_w"] + 2 + 2 * sizes["n_g"])
+                     + sizes["sz_iw"] + sizes["sz_w"] + 2 + 2 * sizes["n_g"]
+                     + 2 * sizes["n_ipm_state"] + sizes["n_ipm_data"])
+    cfg = step.mpc.config
+    retry = "an interior-point method (tiremodel's mpc/ipm.py)" if cfg.cold_solver == IPM else "a cold qrqp solve"
+    solver = ("solved by an interior-point method (tiremodel's mpc/ipm.py), no warm start" if cfg.qp_solver == IPM
+              else f"solved by qrqp from the previous plan's warm start (at most {cfg.max_warm_iterations} "
+                   f"iterations) and, when that fails, by {retry}")
     known = ("N [N], mu_s, mu_k: the true road (this is the oracle, road = \"known\")" if step.known_road
              else "N, mu_s, mu_k are not read (road = \"estimated\": the grip is estimated)")
     files = {
@@ -405,7 +494,7 @@ def export(step: ControlStep, directory: str | Path, *, scenario: str = "", desi
         "Makefile": MAKEFILE.format(name=step.name, scenario=scenario or "a scenario"),
         "README.md": README.format(
             name=step.name, NAME=step.name.upper(), scenario=scenario or "SCENARIO", casadi=ca.CasadiMeta.version(),
-            design=design or "MPC", max_qp=sizes["max_qp"], iterations=sizes["iterations"],
+            design=design or "MPC", max_qp=sizes["max_qp"], iterations=sizes["iterations"], solver=solver,
             estimator="" if step.known_road else "the friction estimator, ", known=known,
             sample_ms=step.mpc.config.sample_time * 1e3, ctx_bytes=f"about {ctx_bytes}"),
     }

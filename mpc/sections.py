@@ -155,7 +155,8 @@ CONTROLLER_KEYS: dict[str, dict[str, Kind | type]] = {
         "weight_rate": Kind.DIMENSIONLESS, "weight_slip": Kind.DIMENSIONLESS,
         "traction_margin": Kind.DIMENSIONLESS, "torque_rate_limit": Kind.TORQUE_RATE,
         "smoothing_rise": Kind.VELOCITY, "smoothing_decay": Kind.VELOCITY, "qp_solver": str, "iterations": int,
-        "max_solve_time": Kind.TIME, "max_qp_iterations": int, "implementation": str, **ROAD_KEYS,
+        "max_solve_time": Kind.TIME, "max_qp_iterations": int, "implementation": str,
+        "qp_retry": str, "max_warm_iterations": int, **ROAD_KEYS,
     },
     "pi": {
         "type": str, "sample_time": Kind.TIME, "dump_fraction": Kind.DIMENSIONLESS,

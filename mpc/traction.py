@@ -39,6 +39,7 @@ from tiremodel import Tire, VehicleParameters
 from tiremodel.errors import ParameterError, nonnegative, positive, require
 from tiremodel.fastcall import BufferedFunction
 
+from .ipm import InteriorPointQP, RowKinds
 from .smooth import SmoothingWidths, SmoothQuarterCar
 
 __all__ = ["MPCConfig", "SolveRecord", "TractionMPC"]
@@ -68,7 +69,21 @@ class MPCConfig:
     widths : SmoothingWidths
         Of the prediction model's friction law.
     qp_solver : str
-        CasADi conic plugin (``"qrqp"``, ``"osqp"`` ...).
+        The QP solver of the warm start: ``"qrqp"`` (CasADi's active-set
+        solver, one iteration from a good warm start), ``"ipm"`` (this
+        project's interior-point solver, :mod:`mpc.ipm`, for every QP, no
+        warm start), or another CasADi conic plugin (``"osqp"`` ...; Python
+        implementation only).
+    qp_retry : str
+        The solver of a QP without a warm start (the first, and each one
+        whose warm start failed): ``"ipm"`` (default: 8 to 21 iterations
+        whatever the active set) or ``"qrqp"`` (a cold active-set solve,
+        20 to 40 iterations when the active set has moved). Used with
+        ``qp_solver = "qrqp"``.
+    max_warm_iterations : int
+        The QP iterations a warm start may take before the retry takes over
+        (default 1: on the shipped scenarios a warm start takes one
+        iteration or stalls).
     iterations : int
         Real-time iterations (QP solves) per sample.
     max_solve_time : float or None
@@ -77,14 +92,13 @@ class MPCConfig:
         applied instead. None: no budget (the default, since simulations on a
         shared machine are not real time).
     max_qp_iterations : int
-        The budget of QP solver iterations (qrqp's active-set changes) of one
-        sample: its real-time iterations, warm starts and cold retries
-        together never make more. A QP cut by it counts as a failure: the
-        shifted previous plan is applied and the sample is counted as
-        ``capped`` (so is a warm start cut at its quarter of the budget, which
-        leaves the cold retry the rest). It bounds a sample's time
-        (``benchmarks/RESULTS.md``: 40 iterations are under 2 ms of CPU here,
-        and the cold solves seen take 21 at most). Default 40.
+        The budget of QP solver iterations (qrqp's active-set changes, the
+        interior point's Newton steps) of one sample: its real-time
+        iterations, warm starts and retries together never make more. A QP
+        cut by it counts as a failure: the shifted previous plan is applied
+        and the sample is counted as ``capped`` (so is a warm start cut at
+        ``max_warm_iterations``, which leaves the retry the rest). It bounds
+        a sample's time (``benchmarks/RESULTS.md``). Default 40.
     """
 
     horizon: int = 20
@@ -99,6 +113,8 @@ class MPCConfig:
     iterations: int = 1
     max_solve_time: float | None = None
     max_qp_iterations: int = 40
+    qp_retry: str = "ipm"
+    max_warm_iterations: int = 1
 
     def __post_init__(self) -> None:
         if not (isinstance(self.horizon, int) and 1 <= self.horizon <= 500):
@@ -115,6 +131,18 @@ class MPCConfig:
             raise ParameterError("iterations", self.iterations, "must be a whole number from 1 to 50")
         if not (isinstance(self.max_qp_iterations, int) and 1 <= self.max_qp_iterations <= 100000):
             raise ParameterError("max_qp_iterations", self.max_qp_iterations, "must be a whole number from 1 to 100000")
+        if self.qp_retry not in QP_RETRIES:
+            raise ParameterError("qp_retry", self.qp_retry, f"must be one of {', '.join(map(repr, QP_RETRIES))}")
+        if not (isinstance(self.max_warm_iterations, int) and 1 <= self.max_warm_iterations <= 100000):
+            raise ParameterError("max_warm_iterations", self.max_warm_iterations,
+                                 "must be a whole number from 1 to 100000")
+
+    @property
+    def cold_solver(self) -> str:
+        """The solver of a QP without a warm start: ``"ipm"`` or ``"qrqp"`` (or the plugin of ``qp_solver``)."""
+        if self.qp_solver == IPM:
+            return IPM
+        return self.qp_retry if self.qp_solver == "qrqp" else self.qp_solver
 
 
 @dataclass(frozen=True)
@@ -132,6 +160,11 @@ class SolveRecord:
     torque: float
     capped: bool = False
 
+
+IPM = "ipm"
+"""``qp_solver`` / ``qp_retry``: the interior-point solver of :mod:`mpc.ipm`."""
+QP_RETRIES = (IPM, "qrqp")
+"""The values of ``qp_retry``."""
 
 QP_FEASIBILITY = 1e-6
 """The largest violation of its own constraints a QP answer may have [the constraint's unit] to be used."""
@@ -280,18 +313,36 @@ class TractionMPC:
         violation = ca.mmax(ca.vertcat(lbg - g, g - ubg, lbx - w, w - ubx))
         self.qp_violation = ca.Function("mpc_qp_violation", [params, lbg, ubg, lbx, ubx, w], [violation],
                                         ["p", "lbg", "ubg", "lbx", "ubx", "w"], ["violation"])
-        opts: dict[str, Any] = {"error_on_fail": False}
-        if cfg.qp_solver == "osqp":
-            opts.update({"osqp": {"verbose": False, "eps_abs": 1e-7, "eps_rel": 1e-7,
-                                  "max_iter": max(cfg.max_qp_iterations, 10000)}})
-        try:
-            if cfg.qp_solver == "qrqp":
-                self.conic = qrqp("mpc_qp", {"h": h.sparsity(), "a": A.sparsity()}, cfg.max_qp_iterations)
-            else:
-                self.conic = ca.conic("mpc_qp", cfg.qp_solver, {"h": h.sparsity(), "a": A.sparsity()}, opts)
-        except RuntimeError as exc:
-            raise ParameterError("qp_solver", cfg.qp_solver, f"is not a usable CasADi conic plugin: {exc}") from None
+        self.conic: ca.Function | None = None
+        self.ipm: InteriorPointQP | None = None
+        if cfg.qp_solver != IPM:
+            opts: dict[str, Any] = {"error_on_fail": False}
+            if cfg.qp_solver == "osqp":
+                opts.update({"osqp": {"verbose": False, "eps_abs": 1e-7, "eps_rel": 1e-7,
+                                      "max_iter": max(cfg.max_qp_iterations, 10000)}})
+            try:
+                if cfg.qp_solver == "qrqp":
+                    self.conic = qrqp("mpc_qp", {"h": h.sparsity(), "a": A.sparsity()}, cfg.max_qp_iterations)
+                else:
+                    self.conic = ca.conic("mpc_qp", cfg.qp_solver, {"h": h.sparsity(), "a": A.sparsity()}, opts)
+            except RuntimeError as exc:
+                raise ParameterError("qp_solver", cfg.qp_solver,
+                                     f"is not a usable CasADi conic plugin: {exc}") from None
+        if cfg.cold_solver == IPM:
+            self.ipm = InteriorPointQP("mpc_ipm", h.sparsity(), A.sparsity(), kinds=self._row_kinds())
         self._qp = _ConicQP(self)
+
+    def _row_kinds(self) -> RowKinds:
+        """What the QP's rows can be: dynamics equalities, slip rows bounded above, rate rows and torques both
+        ways (a torque fixed when its bounds meet), free states, excess slips bounded below."""
+        H = self.config.horizon
+        kinds = [("eq", 2 * H), ("upper", 2 * H), ("both", H), ("free", 2 * H), ("torque", H), ("lower", H)]
+        lower, upper, equality = [], [], []
+        for kind, count in kinds:
+            lower += [kind in ("both", "torque", "lower")] * count
+            upper += [kind in ("upper", "both", "torque")] * count
+            equality += [kind in ("eq", "torque")] * count
+        return RowKinds(tuple(lower), tuple(upper), tuple(equality))
 
     def _split(self, v: Any) -> tuple[Any, Any, Any]:
         n_x, n_u, _ = self._n
@@ -497,92 +548,99 @@ class TractionMPC:
     def _iterate(self, p: np.ndarray, w: np.ndarray, bounds: dict[str, np.ndarray],
                  lam: tuple[np.ndarray, np.ndarray] | None, budget: int
                  ) -> tuple[np.ndarray | None, tuple[np.ndarray, np.ndarray], int, bool, str]:
-        """One real-time iteration: the QP from the warm start, and once more from a cold one if that fails.
+        """One real-time iteration: the QP from the warm start, and by the retry solver if that fails.
 
-        qrqp can stall on degenerate active sets that a fresh start avoids.
-        The attempts share ``budget`` QP iterations, the warm start at most
-        :func:`warm_share` of ``max_qp_iterations``. Returns the new iterate
-        (None on failure), its multipliers, the QP iterations, whether a solve
-        was cut by the budget, and the status.
+        qrqp stalls when the active set has moved (20 to 40 iterations from
+        a cold start); the retry (:attr:`MPCConfig.cold_solver`) solves
+        without the warm start. The attempts share ``budget`` QP iterations,
+        the warm start at most ``max_warm_iterations``. Returns the new
+        iterate (None on failure), its multipliers, the QP iterations,
+        whether a solve was cut by the budget, and the status.
         """
+        cfg = self.config
         iterations, capped, status = 0, False, "failed"
-        for warm in (True, False) if lam is not None else (False,):
+        warm_first = lam is not None and cfg.qp_solver != IPM
+        for warm in (True, False) if warm_first else (False,):
             if budget - iterations <= 0:
                 return None, (w, w), iterations, True, "Maximum number of iterations reached"
-            # a warm start that stalls leaves the cold retry (some 20 iterations here) half of the budget
-            limit = budget - iterations if not warm else min(budget, warm_share(self.config.max_qp_iterations))
-            args: dict[str, Any] = {"x0": w, "p": p, "max_iter": limit, **bounds}
-            if warm and lam is not None:
-                args.update(lam_x0=lam[0], lam_g0=lam[1])
+            limit = min(budget, cfg.max_warm_iterations) if warm else budget - iterations
             try:
-                sol = self._qp(**args)
+                sol, stats = self._qp(cfg.qp_solver if warm else cfg.cold_solver, x0=w, p=p, max_iter=limit,
+                                      lam=lam if warm else None, **bounds)
             except RuntimeError as exc:  # CasADi refuses the problem (ill-posed bounds, a NaN inside)
                 text = str(exc).strip().splitlines()
                 return None, (w, w), iterations, capped, f"exception: {text[-1] if text else type(exc).__name__}"
-            stats = self._qp.stats()
-            iterations += int(stats.get("iter_count", 0))
-            status = str(stats.get("return_status", "failed"))
-            capped = capped or stats.get("unified_return_status") == "SOLVER_RET_LIMITED" \
-                or status == "Maximum number of iterations reached"
-            w_new = np.asarray(sol["x"], dtype=float).ravel()
+            iterations += stats.iterations
+            status = stats.status
+            capped = capped or stats.capped
+            w_new = sol[0]
             if not np.all(np.isfinite(w_new)):
                 status = "non-finite solution"
-            elif not stats.get("success", False):
+            elif not stats.success:
                 pass
             elif (violation := float(self._violation(p, bounds["lbg"], bounds["ubg"], bounds["lbx"], bounds["ubx"],
                                                      w_new)[0][0, 0])) > QP_FEASIBILITY:
                 status = f"infeasible answer: a constraint broken by {violation:.3g}"
             else:
-                return w_new, (np.asarray(sol["lam_x"], dtype=float).ravel(),
-                               np.asarray(sol["lam_g"], dtype=float).ravel()), iterations, capped, "success"
+                return w_new, (sol[1], sol[2]), iterations, capped, "success"
         return None, (w, w), iterations, capped, status
 
 
-class _ConicQP:
-    """The QP of one real-time iteration in qpsol's calling convention (x0, p, bounds -> x, lam_x, lam_g).
+@dataclass(frozen=True)
+class QPStats:
+    """How one QP solve went."""
 
-    The QP data come from :attr:`TractionMPC.qp_data` and go to
-    :attr:`TractionMPC.conic`, exactly as the compiled step does.
-    """
+    iterations: int
+    success: bool
+    capped: bool
+    status: str
+
+
+class _ConicQP:
+    """The QP of one real-time iteration: data from :attr:`TractionMPC.qp_data`, solved by qrqp (or another
+    conic) or :attr:`TractionMPC.ipm`, exactly as the compiled step does."""
 
     def __init__(self, mpc: TractionMPC) -> None:
         self._data = mpc.qp_data
         self._mpc = mpc
-        self._conic = mpc.conic
         self._capped: dict[int, ca.Function] = {}
 
-    def __call__(self, *, x0: np.ndarray, p: np.ndarray, lbx: np.ndarray, ubx: np.ndarray, lbg: np.ndarray,
-                 ubg: np.ndarray, lam_x0: np.ndarray | None = None, lam_g0: np.ndarray | None = None,
-                 max_iter: int | None = None) -> dict[str, Any]:
+    def __call__(self, solver: str, *, x0: np.ndarray, p: np.ndarray, lbx: np.ndarray, ubx: np.ndarray,
+                 lbg: np.ndarray, ubg: np.ndarray, lam: tuple[np.ndarray, np.ndarray] | None, max_iter: int
+                 ) -> tuple[tuple[np.ndarray, np.ndarray, np.ndarray], QPStats]:
+        """``(x, lam_x, lam_a)`` and the statistics of the QP at ``p`` solved by ``solver`` from ``x0`` (and ``lam``)."""
         h, g, a, lba, uba = self._data(p, lbg, ubg)
+        if solver == IPM:
+            assert self._mpc.ipm is not None
+            r = self._mpc.ipm.solve(h=h, g=g.full().ravel(), a=a, lba=lba.full().ravel(), uba=uba.full().ravel(),
+                                    lbx=lbx, ubx=ubx, x0=x0, max_iter=max_iter)
+            status = "success" if r["success"] else (f"interior point not converged in {r['iterations']} "
+                                                     f"iterations (residual {r['residual']:.3g})")
+            return ((r["x"], r["lam_x"], r["lam_a"]),
+                    QPStats(r["iterations"], r["success"], not r["success"] and r["iterations"] >= max_iter, status))
         args = {"h": h, "g": g, "a": a, "lba": lba, "uba": uba, "lbx": lbx, "ubx": ubx, "x0": x0}
-        if lam_x0 is not None:
-            args.update(lam_x0=lam_x0, lam_a0=lam_g0)
-        self._conic = self._solver(max_iter)
-        sol = self._conic(**args)
-        return {"x": sol["x"], "lam_x": sol["lam_x"], "lam_g": sol["lam_a"]}
+        if lam is not None:
+            args.update(lam_x0=lam[0], lam_a0=lam[1])
+        conic = self._solver(max_iter)
+        sol = conic(**args)
+        stats = conic.stats()
+        status = str(stats.get("return_status", "failed"))
+        capped = stats.get("unified_return_status") == "SOLVER_RET_LIMITED" \
+            or status == "Maximum number of iterations reached"
+        out = tuple(np.asarray(sol[k], dtype=float).ravel() for k in ("x", "lam_x", "lam_a"))
+        return out, QPStats(int(stats.get("iter_count", 0)), bool(stats.get("success", False)), capped,  # type: ignore[return-value]
+                             status)
 
-    def _solver(self, max_iter: int | None) -> ca.Function:
+    def _solver(self, max_iter: int) -> ca.Function:
         """The conic solver allowed ``max_iter`` iterations (qrqp; another plugin keeps its own limits)."""
         cfg = self._mpc.config
-        if max_iter is None or cfg.qp_solver != "qrqp" or max_iter == cfg.max_qp_iterations:
-            return self._mpc.conic
+        conic = self._mpc.conic
+        assert conic is not None
+        if cfg.qp_solver != "qrqp" or max_iter == cfg.max_qp_iterations:
+            return conic
         if max_iter not in self._capped:
-            self._capped[max_iter] = qrqp(f"mpc_qp_{max_iter}", self._mpc.conic, max_iter)
+            self._capped[max_iter] = qrqp(f"mpc_qp_{max_iter}", conic, max_iter)
         return self._capped[max_iter]
-
-    def stats(self) -> dict[str, Any]:
-        """The conic solver's statistics of the last solve."""
-        return dict(self._conic.stats())
-
-
-def warm_share(max_qp_iterations: int) -> int:
-    """The QP iterations a warm start may take of a sample's budget: a quarter, so that a stall leaves a cold retry.
-
-    A warm start that needs more than a few iterations has lost its active
-    set (the brake applied, the road changed): a cold start takes some 20.
-    """
-    return max(1, max_qp_iterations // 4)
 
 
 def qrqp(name: str, structure: ca.Function | dict[str, ca.Sparsity], max_iter: int) -> ca.Function:

@@ -149,8 +149,8 @@ def validate(scn: Scenario) -> None:
     if qp_solver is not None:
         import casadi
 
-        if not (isinstance(qp_solver, str) and casadi.has_conic(qp_solver)):
-            known = [name for name in QP_SOLVERS if casadi.has_conic(name)]
+        if not (isinstance(qp_solver, str) and (qp_solver == "ipm" or casadi.has_conic(qp_solver))):
+            known = ["ipm", *(name for name in QP_SOLVERS if casadi.has_conic(name))]
             raise ScenarioError(f"controller.qp_solver: {qp_solver!r} is not a QP solver of this CasADi; "
                                 f"use one of {', '.join(known)}", scn.file, "controller.qp_solver")
     if scn.optimal_control:  # its rules (the keys and units are checked)

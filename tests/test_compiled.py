@@ -91,6 +91,23 @@ def test_a_second_build_of_the_same_configuration_does_not_compile(runs):
     assert other.path != first.path
 
 
+@pytest.mark.parametrize("solver", [{"qp_solver": "ipm"}, {"qp_retry": "qrqp"}], ids=["ipm-only", "qrqp-retry"])
+def test_every_qp_solver_choice_gives_the_same_torques_in_both_implementations(solver):
+    (ref, s_ref), (fast, s_fast) = (simulate_closed_loop(_scenario("abs-estimated-noise", implementation=i, **solver))
+                                    for i in ("python", "compiled"))
+    np.testing.assert_allclose(fast.signals["T"], ref.signals["T"], rtol=0, atol=1e-9)
+    assert (s_fast["failures"], s_fast["capped"], s_fast["qp_iterations"]) == \
+        (s_ref["failures"], s_ref["capped"], s_ref["qp_iterations"])
+
+
+def test_the_interior_point_retry_solves_what_the_warm_start_cannot(runs):
+    # on noisy sensors some warm starts stall; the interior point answers every one of them
+    _, summary = runs["abs-estimated-noise"][0]
+    assert summary["capped"] > 0  # warm starts cut at max_warm_iterations
+    assert summary["failures"] == 0
+    assert summary["qp_iterations"]["max"] <= MPCConfig().max_warm_iterations + 20
+
+
 # -- the QP cap ------------------------------------------------------------------------------
 def test_a_qp_cut_at_its_cap_applies_the_shifted_plan_and_is_counted():
     scn = _scenario("traction-estimated")
@@ -199,11 +216,14 @@ int main(void) {
 # -- bad input -------------------------------------------------------------------------------
 @pytest.mark.parametrize("controller, words", [
     ({"implementation": "fortran"}, ["controller.implementation", "fortran"]),
-    ({"implementation": "compiled", "qp_solver": "osqp"}, ["controller.qp_solver", "qrqp"]),
+    ({"implementation": "compiled", "qp_solver": "osqp"}, ["controller.qp_solver", "qrqp", "ipm"]),
+    ({"qp_retry": "osqp"}, ["controller.qp_retry", "ipm"]),
+    ({"max_warm_iterations": 0}, ["controller.max_warm_iterations", "whole number"]),
     ({"implementation": "compiled", "max_solve_time": "1 ms"}, ["controller.max_solve_time"]),
     ({"max_qp_iterations": 0}, ["controller.max_qp_iterations", "whole number"]),
     ({"max_qp_iterations": 2.5}, ["controller.max_qp_iterations"]),
-], ids=["unknown-implementation", "compiled-osqp", "compiled-wall-clock-budget", "cap-zero", "cap-fraction"])
+], ids=["unknown-implementation", "compiled-osqp", "unknown-retry", "warm-zero", "compiled-wall-clock-budget",
+        "cap-zero", "cap-fraction"])
 def test_bad_compiled_settings_are_one_line_naming_the_key(tmp_path, capsys, controller, words):
     path = tmp_path / "bad.toml"
     path.write_text(_scenario_toml(**controller))

@@ -36,6 +36,7 @@ from mpc import (
     linearize,
 )
 from mpc.closed_loop import simulate_closed_loop, summarize
+from mpc.traction import QPStats
 from tiremodel import GRAVITY, Tire, TireParameters, VehicleParameters
 from scenarios.cli import main
 from tiremodel.errors import ParameterError
@@ -463,7 +464,7 @@ def test_mpc_tends_to_dlqr_for_long_horizons(lq_controllers, width, H, d):
 # 4. Failure handling
 # =====================================================================================
 class FakeQP:
-    """Stands in for the controller's casadi qpsol: returns garbage and reports a status."""
+    """Stands in for the controller's QP solve: returns garbage and reports a status."""
 
     def __init__(self, n_w: int, n_g: int, *, success: bool, status: str, value: float = float("nan"),
                  raises: bool = False) -> None:
@@ -471,15 +472,12 @@ class FakeQP:
         self.success, self.status, self.value, self.raises = success, status, value, raises
         self.calls = 0
 
-    def __call__(self, **kwargs):
+    def __call__(self, solver: str, **kwargs):
         self.calls += 1
         if self.raises:
             raise RuntimeError("Error in Function::call for 'traction_mpc' [Qrqp]: ill-posed problem")
         x = np.full(self.n_w, self.value)
-        return {"x": x, "lam_x": np.zeros(self.n_w), "lam_g": np.zeros(self.n_g), "f": np.nan}
-
-    def stats(self):
-        return {"success": self.success, "return_status": self.status, "iter_count": 1000}
+        return (x, np.zeros(self.n_w), np.zeros(self.n_g)), QPStats(1000, self.success, False, self.status)
 
 
 H_FAIL = 20
