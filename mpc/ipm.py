@@ -5,7 +5,7 @@ time, so what matters is its slowest sample. An active-set solver (qrqp)
 needs one iteration from a good warm start, but 20 to 40 from a cold one
 when the active set has moved (a brake applied, the road changed, sensor
 noise), at about 30 us each. An interior-point method takes about the same
-number of iterations whatever the active set: 6 to 17 on every QP the
+number of iterations whatever the active set: 6 to 19 on every QP the
 shipped noisy scenarios' controllers solve, about 13 us each in C.
 
 The solver is three CasADi functions of plain vectors, so one loop drives
@@ -53,6 +53,11 @@ quasi-definite system ::
 the rows' ``s/lam`` (``d_e`` for an equality). The regularisations ``d_p``
 and ``d_e`` change the step, not the point it converges to: each iteration
 recomputes the residuals exactly.
+
+Mehrotra's method has no globalisation and can cycle; an iteration that
+multiplies the residual by more than 5 is undone and the step from the
+iterate before it halved, and a solve that still does not converge within
+its budget says so.
 """
 
 from __future__ import annotations
@@ -146,7 +151,12 @@ class _Layout:
 
     @property
     def n_state(self) -> int:
-        return self.n + len(ROW) * self.rows + 1  # and the residual of the previous iterate
+        # the iterate, the one before it, the latter's residual, the damping of the next step and of the last
+        return 2 * self.n_iterate + 3
+
+    @property
+    def n_iterate(self) -> int:
+        return self.n + len(ROW) * self.rows
 
     @property
     def n_data(self) -> int:
@@ -274,7 +284,7 @@ class InteriorPointQP:
         xs = x0 / d
         z = ca.vertcat(ca.mtimes(As, xs), xs)
         R = self._rows["start"](Q, z.T)
-        state = ca.vertcat(xs, ca.vec(R), ca.inf)
+        state = ca.vertcat(xs, ca.vec(R), xs, ca.vec(R), ca.inf, 1.0, 1.0)
         data = ca.vertcat(ca.vec(Hs.nz[:]), c * d * g, ca.vec(As.nz[:]), ca.vec(Q), ca.sum2(misfit), d, e, c)
         self.setup = ca.Function(f"{name}_setup", [h_nz, g, a_nz, lba, uba, lbx, ubx, x0], [state, data],
                                  ["h", "g", "a", "lba", "uba", "lbx", "ubx", "x0"], ["state", "data"])
@@ -323,7 +333,8 @@ class InteriorPointQP:
         mu = ca.sum2(comp) / n_ineq
         residual = ca.fmax(ca.fmax(ca.mmax(ca.fabs(r_d)), ca.mmax(worst)), mu)
         # a row of a kind it cannot be, or an iterate gone non-finite (an infeasible problem diverges): no answer
-        finite = ca.fabs(ca.sum1(state[:-1]) + mu) < ca.inf
+        k = lay.n_iterate
+        finite = ca.fabs(ca.sum1(state[:k]) + mu) < ca.inf
         residual = ca.if_else(ca.logic_and(P["misfit"] == 0, finite), residual, ca.inf)
         # the Newton matrix, factorised once for the predictor and the corrector (:meth:`_newton_functions`)
         d_e = opt.equality_regularisation
@@ -359,12 +370,18 @@ class InteriorPointQP:
         # the primal and the dual step each as long as it may go; but in a QP the stationarity couples x and
         # the multipliers (H x + A' nu), and separate lengths can cycle (found by tests/test_ipm.py): after an
         # iteration that did not lower the residual, both take the shorter length
-        common = residual > 2.0 * state[-1]
-        a_min = ca.fmin(a_p, a_d)
-        a_p = opt.step_fraction * ca.if_else(common, a_min, a_p)
-        a_d = opt.step_fraction * ca.if_else(common, a_min, a_d)
+        # an iteration that multiplies the residual by more than 5 is undone: the next step goes from the iterate
+        # before, half as long as the undone one (Mehrotra's method has no globalisation and can cycle: found on
+        # random QPs by tests/test_ipm.py and on one QP of onto_ice_mpc_high_noise, 0.1 <-> 0.01 for 50
+        # iterations); the damping then doubles back to 1 step by step
+        previous, worse, damping, last = state[k:2 * k], state[2 * k], state[2 * k + 1], state[2 * k + 2]
+        undo = residual > 5.0 * worse
+        a_p = opt.step_fraction * damping * a_p
+        a_d = opt.step_fraction * damping * a_d
         steps = ca.vertcat(a_p, a_p, a_d, a_d, a_d)
-        new = ca.vertcat(x + a_p * dx, ca.vec(R + ca.repmat(steps, 1, rows) * dR), residual)
+        stepped = ca.vertcat(x + a_p * dx, ca.vec(R + ca.repmat(steps, 1, rows) * dR), state[:k], residual,
+                             ca.fmin(1.0, 2.0 * damping), damping)
+        new = ca.if_else(undo, ca.vertcat(previous, previous, worse, 0.5 * last, 0.5 * last), stepped)
         self.iteration = ca.Function(f"{name}_iteration", [state, data], [new, residual],
                                      ["state", "data"], ["next", "residual"])
 
