@@ -31,8 +31,8 @@ def test_an_idas_failure_names_the_time_and_keeps_the_rows_before(monkeypatch):
     inputs = {"T": Profile((0.0, 0.05), (0.0, 100.0)), "N": Profile.constant(N)}
     real = sim.stepper
 
-    def failing(n: int, calc_ic: bool = False):
-        F = real(n, calc_ic)
+    def failing(n: int, *start):
+        F = real(n, *start)
 
         def call(x0, z0, p):
             if p[2] == 100.0:  # the segment after the torque's step at 0.05 s (p: segment time, step, U)

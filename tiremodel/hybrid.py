@@ -69,6 +69,11 @@ __all__ = ["SolverOptions", "InitialState", "HybridSimulator", "public_mode", "P
 ZENO_COUNT, ZENO_SPAN = 1000, 1e-4
 """A run whose last ZENO_COUNT guard crossings fall within ZENO_SPAN [s] (relative to t) chatters without end."""
 
+FIRST_STEP = 1e-6
+"""IDAS's first step [s] after a restart from consistent derivatives (rounded down to a power of 4 of a step):
+about what the error test at reltol 1e-9 lets a restart of the quarter car take; a larger one is cut by IDAS, a
+smaller one costs a step per halving."""
+
 MAX_RETRY_DEPTH = 8
 """A failed IDAS call is retried in smaller steps down to 2**-7 of its step before it is reported."""
 
@@ -217,7 +222,7 @@ class HybridSimulator:
         self.machine = ModeMachine(model, params, self.options.guard_tol)
         self.nx = len(model.state_names)
         self.nu = model.n_inputs
-        self._integrators: dict[tuple[int, bool, int], ca.Function] = {}
+        self._integrators: dict[tuple[int, bool, int, int], ca.Function] = {}
         # every output and the stored energy stacked in one matrix, evaluated on all rows at once; the
         # algebraic states of a row are its closed form (F_x and T of the mode), exact where IDAS's z is
         # only as good as its last Newton iteration
@@ -236,23 +241,50 @@ class HybridSimulator:
         # the functions evaluated at many points (or often): compiled together into one library shared by every
         # plant of this structure when there is a C compiler (tiremodel.kernels), else on CasADi's VM
         ode_f = ca.Function("plant_ode", [ts, Xs, Zs, Us], [model.dae(ts, Xs, Zs, Us)[0]])
-        hot: dict[Any, ca.Function] = {"outputs": stacked, "ode": ode_f}
+        hot: dict[Any, ca.Function] = {"outputs": stacked}
         self._armed = {(int(m), int(b)): self.machine.armed(int(m), int(b)) for m in TireMode for b in BrakeState}
-        hot.update({armed: self.machine.guard_min(*state) for state, armed in self._armed.items()})
+        for state, armed in self._armed.items():
+            hot[armed] = self.machine.guard_min(*state)
+            hot[("hermite", armed)] = self._hermite_guard(hot[armed], ode_f)
         self._kernels = build_kernels(f"tiremodel_{model.name.lower()}", hot, compiled=self.options.compiled)
 
-    def integrator(self, n: int, calc_ic: bool = False, narrow: int = 0) -> ca.Function:
+    def _hermite_guard(self, guard_min: ca.Function, ode: ca.Function) -> ca.Function:
+        """(s, t_a, h, X_a, Z_a, X_b, Z_b, U, offset) -> the smallest guard on the states' cubic Hermite interpolant.
+
+        The interpolant runs through (t_a, X_a) and (t_a + h, X_b) with the
+        derivatives of the DAE there (``ode`` at the given Z); ``s`` in [0, 1] is
+        the fraction of the interval, and the discrete states are X_a's. One
+        function, so that a round of the crossing's estimate is one call.
+        """
+        s, ta, h = ca.SX.sym("s"), ca.SX.sym("t_a"), ca.SX.sym("h")
+        Xa, Xb = ca.SX.sym("X_a", self.nx), ca.SX.sym("X_b", self.nx)
+        Za, Zb, U = ca.SX.sym("Z_a", 2), ca.SX.sym("Z_b", 2), ca.SX.sym("U", self.nu)
+        offset = ca.SX.sym("offset", guard_min.numel_in(3))
+        Da, Db = h * ode(ta, Xa, Za, U), h * ode(ta + h, Xb, Zb, U)
+        s2 = s * s
+        s3 = s2 * s
+        X = (2 * s3 - 3 * s2 + 1) * Xa + (s3 - 2 * s2 + s) * Da + (3 * s2 - 2 * s3) * Xb + (s3 - s2) * Db
+        held = [self.machine.i_mode, self.machine.i_brake]
+        X = ca.vertcat(*[Xa[i] if i in held else X[i] for i in range(self.nx)])
+        g = guard_min(ta + s * h, X, U, offset)[0]
+        return ca.Function("hermite_" + guard_min.name(), [s, ta, h, Xa, Za, Xb, Zb, U, offset], [g],
+                           ["s", "t_a", "h", "X_a", "Z_a", "X_b", "Z_b", "U", "offset"], ["g_min"])
+
+    def integrator(self, n: int, calc_ic: bool = False, narrow: int = 0, first_step: int = 0) -> ca.Function:
         """The IDAS integrator over ``n`` equal steps (built on first use, then reused).
 
         ``narrow = k > 0``: two points instead, at 1 - 2**-k and 1 of the step
         (the two sides of a bracket around a crossing, in one call).
 
         ``calc_ic``: IDAS computes consistent initial derivatives (IDACalcIC)
-        first; without it (the default) IDAS starts from the given z (the
-        mode's closed form, consistent) and zero derivatives, with a first step
-        of 1e-7 of a step.
+        first, and its first step is ``4**-first_step`` of a step (IDAS's own
+        estimate for ``first_step = 0``); without it IDAS starts from the given z
+        (the mode's closed form, consistent) and zero derivatives, with a first
+        step of 1e-7 of a step (small enough to pass the error test from a wrong
+        derivative).
         """
-        F = self._integrators.get((n, calc_ic, narrow))
+        key = (n, calc_ic, narrow, first_step if calc_ic else 0)
+        F = self._integrators.get(key)
         if F is None:
             opts: dict[str, Any] = {
                 "reltol": self.options.reltol,
@@ -262,21 +294,45 @@ class HybridSimulator:
                 # z (F_x, T) follows x algebraically: its error is the Newton solve's, not the error test's
                 "suppress_algebraic": True,
             }
-            if not calc_ic:  # from z0 and zero derivatives: a first step small enough to pass the error test
+            if not calc_ic:
                 opts["step0"] = 1e-7
+            elif first_step:
+                opts["step0"] = 4.0 ** -first_step
             grid = [1.0 - 2.0**-narrow, 1.0] if narrow else [float(k) for k in range(1, n + 1)]
-            name = (f"tire_idas_bracket{narrow}" if narrow else f"tire_idas_{n}") + ("" if calc_ic else "_given_ic")
+            name = (f"tire_idas_bracket{narrow}" if narrow else f"tire_idas_{n}") + (
+                f"_ic{first_step}" if calc_ic else "_given_ic")
             F = ca.integrator(name, "idas", self._dae, 0.0, grid, opts)
-            self._integrators[(n, calc_ic, narrow)] = F
+            self._integrators[key] = F
         return F
 
-    def stepper(self, n: int, calc_ic: bool = False, narrow: int = 0) -> Callable[..., list[np.ndarray]]:
+    def stepper(self, n: int, calc_ic: bool = False, narrow: int = 0,
+                first_step: int = 0) -> Callable[..., list[np.ndarray]]:
         """The integrator as a buffered call: (x0, z0, [pos, h, *U]) -> [xf, zf, ...] (see :meth:`integrator`)."""
-        key = ("idas", n, calc_ic, narrow)
+        key = ("idas", n, calc_ic, narrow, first_step if calc_ic else 0)
         f = self._buffered.get(key)
         if f is None:
-            f = self._buffered[key] = BufferedFunction(self.integrator(n, calc_ic, narrow))
+            f = self._buffered[key] = BufferedFunction(self.integrator(n, calc_ic, narrow, first_step))
         return f
+
+    @staticmethod
+    def _starts(h: float, location: bool = False) -> tuple[tuple[bool, int], ...]:
+        """How a call of steps of ``h`` [s] starts IDAS, in the order tried: (calc_ic, first_step).
+
+        A stretch first from consistent derivatives (IDACalcIC) with a first
+        step of about :data:`FIRST_STEP` (a power of 4 of the step, so that few
+        integrators are built): some 20 IDAS steps a restart instead of 30; then,
+        if that fails, from zero derivatives (IDACalcIC's line search fails where
+        a road's friction rises over a millimetre). A ``location`` call (a
+        crossing's bracket, regula falsi) the other way round: from zero
+        derivatives IDAS's first steps are tiny, so its solution near the left
+        point agrees with the stretch's interpolant to far below the tolerance,
+        and the bracket about the interpolant's estimate holds (from consistent
+        derivatives one in ten brackets missed, each costing two more calls).
+        """
+        if location:
+            return (False, 0), (True, 0)
+        k = min(20, max(1, math.ceil(math.log(max(h, 1e-300) / FIRST_STEP, 4))))
+        return (True, k), (False, 0)
 
     def _guard_min(self, X: np.ndarray) -> Kernel:
         """(n, t, X, U, offsets) -> the smallest guard armed in the discrete state of ``X`` and its rate, at n points."""
@@ -628,7 +684,8 @@ class HybridSimulator:
         if n > m:
             built = len(self._integrators)
             try:
-                out = self.stepper(n)(X, Z, _params(pos, h, U))
+                calc_ic, first = self._starts(h)[0]
+                out = self.stepper(n, calc_ic, 0, first)(X, Z, _params(pos, h, U))
                 run.stats["integrator_calls"] += 1
                 return out[0][:, :m].copy(), out[1][:, :m].copy()
             except RuntimeError:
@@ -655,15 +712,12 @@ class HybridSimulator:
         def f(X: np.ndarray, tau: float) -> float:
             return float(gmin(1, tau, X, U, offsets)[0][0, 0]) + tol  # (the rate, its second output, unused)
 
-        def f_many(Xs: np.ndarray, taus: np.ndarray) -> np.ndarray:
-            return gmin(len(taus), taus, Xs, U, offsets)[0].ravel() + tol
-
         fa = f(Xa, ta)
         if fa < 0:  # the left point has crossed already (only at a restart on an input jump): it is the event
             return ta, Xa
         tb, fb, Xb = t_right, f(X_right, t_right), X_right
         width = tb - ta
-        t_est = self._hermite_root(ta, Xa, Za, tb, X_right, Z_right, U, f_many, fa, fb)
+        t_est = self._hermite_root(ta, Xa, Za, tb, X_right, Z_right, U, offsets, fa, fb)
         if t_est is not None:
             # a bracket [t_lo, t_hi] of width delta..2*delta about the estimate, both ends from one IDAS call
             delta = max(self.options.time_tol * max(1.0, abs(run.log.t_segment + tb)), 1e-7 * width)
@@ -689,7 +743,8 @@ class HybridSimulator:
         """
         built = len(self._integrators)
         try:
-            out = self.stepper(2, False, narrow)(X, Z, _params(ta, tb - ta, U))
+            calc_ic, first = self._starts(tb - ta, location=True)[0]
+            out = self.stepper(2, calc_ic, narrow, first)(X, Z, _params(ta, tb - ta, U))
             run.stats["location_calls"] += 1
             return out[0][:, 0].copy(), out[0][:, 1].copy()
         except RuntimeError:
@@ -701,31 +756,24 @@ class HybridSimulator:
                 self._call(run, 1, X, Z, U, ta, tb - ta, location=True)[0][:, 0])
 
     def _hermite_root(self, ta: float, Xa: np.ndarray, Za: np.ndarray, tb: float, Xb: np.ndarray, Zb: np.ndarray,
-                      U: np.ndarray, f_many: Callable[[np.ndarray, np.ndarray], np.ndarray], fa: float,
-                      fb: float) -> float | None:
+                      U: np.ndarray, offsets: np.ndarray, fa: float, fb: float) -> float | None:
         """Where the smallest guard first crosses on the cubic Hermite interpolant of the states; None if not found.
 
-        ``f_many`` is the guard (crossed below 0) at states and times given as
-        arrays. The first crossing is bracketed by two rounds of 32 points on
-        the interpolant (each one call of the guard), then found by regula
-        falsi (Illinois) in the bracket left.
+        ``fa`` and ``fb`` are the guard (plus ``guard_tol``: crossed below 0) at
+        the two ends. The first crossing is bracketed by rounds of 32 points on
+        the interpolant (each one call of :meth:`_hermite_guard`'s kernel), each
+        round within the bracket the last one left (1/33 of it), and found by
+        linear interpolation in the last (a bracket of 3e-5 of the interval: the
+        interpolation's error is some 1e-9 of it, far inside the bracket the
+        estimate gets on IDAS's solution).
         """
-        h = tb - ta
-        rates = self._kernels["ode"](2, np.array([ta, tb]), np.column_stack([Xa, Xb]), np.column_stack([Za, Zb]), U)[0]
-        ends = np.column_stack([Xa, rates[:, 0] * h, Xb, rates[:, 1] * h])
-        i_mode, i_brake = self.machine.i_mode, self.machine.i_brake
-
-        def states(s: np.ndarray) -> np.ndarray:  # s in [0, 1]; states as columns
-            s2 = s * s
-            s3 = s2 * s
-            X = ends @ np.array([2 * s3 - 3 * s2 + 1, s3 - 2 * s2 + s, 3 * s2 - 2 * s3, s3 - s2])
-            X[i_mode], X[i_brake] = Xa[i_mode], Xa[i_brake]
-            return X
-
+        h, tol = tb - ta, self.options.guard_tol
+        kernel = self._kernels[("hermite", self._armed[(int(round(Xa[self.machine.i_mode])),
+                                                         int(round(Xa[self.machine.i_brake])))])]
         lo, f_lo, hi, f_hi = 0.0, fa, 1.0, fb
-        for _ in range(2):
+        for _ in range(_ROOT_ROUNDS):
             s = lo + (hi - lo) * _ROOT_GRID
-            g = f_many(states(s), ta + s * h)
+            g = kernel(len(s), s, ta, h, Xa, Za, Xb, Zb, U, offsets)[0][0] + tol
             below = np.flatnonzero(g < 0)
             if below.size:
                 k = int(below[0])
@@ -734,12 +782,9 @@ class HybridSimulator:
                     lo, f_lo = float(s[k - 1]), float(g[k - 1])
             else:
                 lo, f_lo = float(s[-1]), float(g[-1])
-
-        def at(s: float) -> tuple[float, None]:
-            return float(f_many(states(np.array([s])), np.array([ta + s * h]))[0]), None
-
-        s_root, _, converged = illinois(at, lo, f_lo, hi, f_hi, None, 0.1 * self.options.time_tol / h, clamp=1e-3)
-        return ta + s_root * h if converged else None
+        if not (f_lo >= 0 > f_hi):
+            return None
+        return ta + (lo + (hi - lo) * f_lo / (f_lo - f_hi)) * h
 
     def _illinois(self, run: _Run, left: tuple[float, np.ndarray, np.ndarray], a: tuple[float, float],
                   b: tuple[float, float, np.ndarray], U: np.ndarray,
@@ -759,18 +804,18 @@ class HybridSimulator:
               location: bool = False, depth: int = 0) -> tuple[np.ndarray, np.ndarray]:
         """One IDAS call over ``n`` steps of length ``h`` from segment time ``pos``: X and Z after each.
 
-        Each attempt is made without IDACalcIC and, when that fails, with it
-        (IDACalcIC's line search fails where a road's friction rises over a
-        millimetre, and prints that it did). A failed call of several steps is redone
+        The attempts start IDAS as :meth:`_starts` orders them (a stretch from
+        consistent derivatives, then from zero ones; a location call the other
+        way round). A failed call of several steps is redone
         step by step, and a failed single step in halves, at most
         ``MAX_RETRY_DEPTH`` deep; every failed
         attempt is counted in the run's statistics, and the last is reported.
         """
         built = len(self._integrators)
         try:
-            for calc_ic in (False, True):
+            for calc_ic, first in self._starts(h, location):
                 try:
-                    out = self.stepper(n, calc_ic)(X, Z, _params(pos, h, U))
+                    out = self.stepper(n, calc_ic, 0, first)(X, Z, _params(pos, h, U))
                     run.stats["location_calls" if location else "integrator_calls"] += 1
                     return out[0].copy(), out[1].copy()
                 except RuntimeError as exc:
@@ -904,6 +949,9 @@ def _params(pos: float, h: float, U: np.ndarray) -> np.ndarray:
 
 _ROOT_GRID = np.linspace(0.0, 1.0, 34)[1:-1]
 """Where a round of the crossing's estimate looks at the interpolant (fractions of the bracket)."""
+
+_ROOT_ROUNDS = 3
+"""Rounds of the crossing's estimate on the interpolant (each narrows the bracket 33 times)."""
 
 _DIP_POINTS = np.linspace(0.0, 1.0, 10)[1:-1, None]
 """Where the interpolant of the smallest guard is looked at between two detection points (fractions)."""
