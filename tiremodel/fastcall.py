@@ -47,6 +47,8 @@ class BufferedFunction:
         for i, a in enumerate(self._out):
             if a.size:
                 self._buffer.set_res(i, memoryview(a))  # type: ignore[call-arg, arg-type]
+        # the results as the outputs' shapes: views of the buffers, made once
+        self._views = [a.reshape(shape, order="F") for a, shape in zip(self._out, self._shape_out)]
 
     def arg(self, i: int) -> np.ndarray:
         """Input ``i``'s buffer, shaped as the input (column-major): fill it, then :meth:`evaluate`."""
@@ -60,10 +62,10 @@ class BufferedFunction:
             args = [a.reshape(self.function.sparsity_in(i).shape, order="F") for i, a in enumerate(self._in)]
             self.function(*args)  # raises CasADi's own error (with the solver's message)
             raise RuntimeError(f"{self.function.name()} returned {self._buffer.ret()}")
-        return [a.reshape(shape, order="F") for a, shape in zip(self._out, self._shape_out)]
+        return list(self._views)
 
     def __call__(self, *args: Any) -> list[np.ndarray]:
         """Evaluate on ``args`` (array-likes in the inputs' order; column-major for matrices)."""
         for buf, a in zip(self._in, args):
-            buf[:] = np.ravel(a, order="F")
+            buf[:] = a.ravel(order="F") if type(a) is np.ndarray and a.ndim > 1 else a
         return self.evaluate()

@@ -180,12 +180,12 @@ class _Run:
         "integrator_calls": 0, "failed_calls": 0, "crossings": 0, "dips": 0, "location_calls": 0,
         "integrators_built": 0})
 
-    def store(self, X: np.ndarray, U: np.ndarray, tau: np.ndarray, cols: np.ndarray) -> None:
+    def store(self, X: np.ndarray, U: np.ndarray, tau: np.ndarray, cols: np.ndarray | slice) -> None:
         """Append the points ``cols`` of a stretch (states as columns) as output rows.
 
         A row keeps its state, inputs and segment time; its algebraic states are
         its closed form, evaluated with the outputs."""
-        k = len(cols)
+        k = len(range(*cols.indices(X.shape[1]))) if isinstance(cols, slice) else len(cols)
         if k:
             rows = slice(self.row, self.row + k)
             self.Xo[:, rows], self.To[rows] = X[:, cols], tau[cols]
@@ -238,6 +238,7 @@ class HybridSimulator:
         self._dae = {"t": tau, "x": Xs, "z": Zs, "p": ca.vertcat(P, Us), "ode": P[1] * ode, "alg": alg}
         self._channel = {ch: k for k, ch in enumerate(model.channels)}
         self._buffered: dict[tuple[Any, ...], BufferedFunction] = {}
+        self._last_grid: tuple[tuple[float, float] | None, np.ndarray] = (None, np.zeros(0))
         # the functions evaluated at many points (or often): compiled together into one library shared by every
         # plant of this structure when there is a C compiler (tiremodel.kernels), else on CasADi's VM
         ode_f = ca.Function("plant_ode", [ts, Xs, Zs, Us], [model.dae(ts, Xs, Zs, Us)[0]])
@@ -454,13 +455,10 @@ class HybridSimulator:
         if not (t_end > 0 and dt_out > 0 and math.isfinite(t_end) and math.isfinite(dt_out)):
             raise ValueError("t_end and dt_out must be finite and > 0")
         self._check_plausible(initial, inputs)
-        n_out = int(math.floor(t_end / dt_out + 1e-9))
-        grid = _round_significant(np.arange(n_out + 1) * dt_out)
-        if grid[-1] < t_end - 1e-12:
-            grid = np.append(grid, t_end)
+        grid = self._grid(t_end, dt_out)
         n = len(grid)
         # rows as contiguous columns (column-major), as CasADi reads and writes them
-        run = _Run(grid, np.zeros((self.nx, n), order="F"), np.zeros((self.nu, n), order="F"), np.zeros(n),
+        run = _Run(grid, np.empty((self.nx, n), order="F"), np.empty((self.nu, n), order="F"), np.empty(n),
                    EventLog(), time.perf_counter())
         try:
             self._simulate(run, initial, inputs, t_end, controller, sample_time)
@@ -482,6 +480,18 @@ class HybridSimulator:
             err.partial_result = result
             raise
         return result
+
+    def _grid(self, t_end: float, dt_out: float) -> np.ndarray:
+        """The output times [s]: every ``dt_out`` to 12 significant digits, and ``t_end`` (the last grid, kept)."""
+        key = (t_end, dt_out)
+        if self._last_grid[0] != key:
+            n_out = int(math.floor(t_end / dt_out + 1e-9))
+            grid = _round_significant(np.arange(n_out + 1) * dt_out)
+            if grid[-1] < t_end - 1e-12:
+                grid = np.append(grid, t_end)
+            grid.setflags(write=False)  # a run that stops early writes its stop time into a copy
+            self._last_grid = (key, grid)
+        return self._last_grid[1]
 
     def _simulate(self, run: _Run, initial: InitialState, inputs: Mapping[str, Profile], t_end: float,
                   controller: Controller | None, sample_time: float | None) -> None:
@@ -564,6 +574,7 @@ class HybridSimulator:
         log, machine = run.log, self.machine
         pos = 0.0
         Z = self.machine.z(0.0, X, U)
+        offsets = machine.offsets(log)  # (the disarmed guards change only from one segment to the next)
         i = 0
         while i < len(points):
             h = points[i] - pos
@@ -571,20 +582,22 @@ class HybridSimulator:
                 run.store(X[:, None], U, np.array([pos]), np.flatnonzero(is_row[i:i + 1]))
                 i += 1
                 continue
-            xs, zs = self._stretch(run, self._equal_steps(points, i, pos, h), X, Z, U, pos, h)
-            n = xs.shape[1]
-            taus = pos + h * np.arange(1, n + 1)
-            taus[-1] = points[i + n - 1]
-            j, right = self._first_crossed(run, (pos, X, Z), U, taus, xs, zs, self.machine.offsets(log))
-            run.store(xs, U, taus, np.flatnonzero(is_row[i:i + j]))
+            # the stretch's states with the start as column 0, and its times
+            P, Q = self._stretch(run, self._equal_steps(points, i, pos, h), X, Z, U, pos, h)
+            n = P.shape[1] - 1
+            ts = pos + h * np.arange(n + 1)
+            ts[0], ts[-1] = pos, points[i + n - 1]
+            j, right = self._first_crossed(run, U, ts, P, Q, offsets)
+            rows = is_row[i:i + j]
+            run.store(P[:, 1:], U, ts[1:], slice(0, j) if rows.all() else np.flatnonzero(rows))
             if j == n:
-                X, Z, pos = xs[:, -1], zs[:, -1], points[i + n - 1]
+                X, Z, pos = P[:, -1], Q[:, -1], points[i + n - 1]
                 i += n
                 continue
             # a guard crossed between point j - 1 (or pos) and ``right`` (point j, or a dip before it):
             # locate it, settle, restart there
-            left = (pos, X, Z) if j == 0 else (taus[j - 1], xs[:, j - 1], zs[:, j - 1])
-            pos, X = self._locate(run, left, *right, U)
+            left = (ts[j], P[:, j], Q[:, j])
+            pos, X = self._locate(run, left, *right, U, offsets)
             i += j
             run.stats["crossings"] += 1
             self._bound_work(run, log.t_segment + pos)
@@ -609,26 +622,23 @@ class HybridSimulator:
             raise SolverError(f"t = {t_abs:.6g} s: more than {self.options.max_events} guard crossings in one "
                               f"run; the inputs make the tire chatter", t_abs, "too many events")
 
-    def _first_crossed(self, run: _Run, start: tuple[float, np.ndarray, np.ndarray], U: np.ndarray,
-                       taus: np.ndarray, xs: np.ndarray, zs: np.ndarray,
+    def _first_crossed(self, run: _Run, U: np.ndarray, ts: np.ndarray, P: np.ndarray, Q: np.ndarray,
                        offsets: np.ndarray) -> tuple[int, tuple[float, np.ndarray, np.ndarray]]:
         """The first point of a stretch where a guard has crossed, and the crossed state to locate it from.
 
-        Returns ``(j, (t, X, Z))``: point j is the first at or before which a
-        guard crossed, and (t, X, Z) a state past the crossing (point j itself,
-        or the bottom of a dip between points j - 1 and j). ``j = len(taus)``
-        when nothing crossed. A dip is a guard that goes below zero and back
-        between two points: it shows on the cubic Hermite interpolant of the
-        smallest guard through its values and rates at the points, and is
-        confirmed by integrating to the interpolant's lowest point.
+        ``ts``, ``P`` and ``Q`` are the times, X and Z of the stretch's start
+        (column 0) and of its points. Returns ``(j, (t, X, Z))``: point j (from
+        1: column j) is the first at or before which a guard crossed, and
+        (t, X, Z) a state past the crossing (point j itself, or the bottom of a
+        dip between points j - 1 and j); ``j = len(ts) - 1`` when nothing
+        crossed. A dip is a guard that goes below zero and back between two
+        points: it shows on the cubic Hermite interpolant of the smallest guard
+        through its values and rates at the points, and is confirmed by
+        integrating to the interpolant's lowest point.
         """
-        n, tol = len(taus), self.options.guard_tol
-        t0, X0, Z0 = start
-        ts = np.empty(n + 1)
-        ts[0], ts[1:] = t0, taus
-        points = np.empty((self.nx, n + 1), order="F")
-        points[:, 0], points[:, 1:] = X0, xs
-        g, rate = self._guards_at(X0, U, ts, points, offsets)
+        n, tol = len(ts) - 1, self.options.guard_tol
+        X0 = P[:, 0]
+        g, rate = self._guards_at(X0, U, ts, P, offsets)
         crossed = np.flatnonzero(g[1:] < -tol)
         j_cross = int(crossed[0]) if crossed.size else n
         # the interpolant on the intervals up to the first crossing, at a few interior points; only where it can
@@ -645,14 +655,12 @@ class HybridSimulator:
             for i in np.flatnonzero((cubic < -tol).any(axis=0)):
                 c = int(k[i])
                 t_dip = ts[c] + h[c] * s[int(np.argmin(cubic[:, i])), 0]
-                Xl, Zl = (X0, Z0) if c == 0 else (xs[:, c - 1], zs[:, c - 1])
-                xd, zd = self._call(run, 1, Xl, Zl, U, ts[c], t_dip - ts[c], location=True)
+                xd, zd = self._call(run, 1, P[:, c], Q[:, c], U, ts[c], t_dip - ts[c], location=True)
                 if self._guards_at(X0, U, np.array([t_dip]), xd, offsets)[0][0] < -tol:
                     run.stats["dips"] += 1
                     return int(c), (float(t_dip), xd[:, 0], zd[:, 0])
-        if j_cross == n:
-            return n, (float(taus[-1]), xs[:, -1], zs[:, -1])
-        return j_cross, (float(taus[j_cross]), xs[:, j_cross], zs[:, j_cross])
+        j = min(j_cross + 1, n)
+        return j_cross, (float(ts[j]), P[:, j], Q[:, j])
 
     def _guards_at(self, X: np.ndarray, U: np.ndarray, ts: np.ndarray, xs: np.ndarray,
                    offsets: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -671,7 +679,7 @@ class HybridSimulator:
 
     def _stretch(self, run: _Run, m: int, X: np.ndarray, Z: np.ndarray, U: np.ndarray, pos: float,
                  h: float) -> tuple[np.ndarray, np.ndarray]:
-        """X and Z at up to ``m`` steps of ``h`` from ``pos``, in one IDAS call (as columns).
+        """X and Z at the start and at up to ``m`` steps of ``h`` from ``pos``, in one IDAS call (as columns).
 
         Integrators are built for few sizes (:func:`~tiremodel.kernels.call_size`),
         so the call is made over the next size up and the steps past ``m`` are
@@ -687,15 +695,18 @@ class HybridSimulator:
                 calc_ic, first = self._starts(h)[0]
                 out = self.stepper(n, calc_ic, 0, first)(X, Z, _params(pos, h, U))
                 run.stats["integrator_calls"] += 1
-                return out[0][:, :m].copy(), out[1][:, :m].copy()
+                P, Q = np.empty((self.nx, m + 1), order="F"), np.empty((2, m + 1), order="F")
+                P[:, 0], Q[:, 0], P[:, 1:], Q[:, 1:] = X, Z, out[0][:, :m], out[1][:, :m]
+                return P, Q
             except RuntimeError:
                 run.stats["failed_calls"] += 1
             finally:
                 run.stats["integrators_built"] += len(self._integrators) - built
-        return self._call(run, call_size(m), X, Z, U, pos, h)
+        xs, zs = self._call(run, call_size(m), X, Z, U, pos, h)
+        return np.column_stack([X, xs]), np.column_stack([Z, zs])
 
     def _locate(self, run: _Run, left: tuple[float, np.ndarray, np.ndarray], t_right: float, X_right: np.ndarray,
-                Z_right: np.ndarray, U: np.ndarray) -> tuple[float, np.ndarray]:
+                Z_right: np.ndarray, U: np.ndarray, offsets: np.ndarray) -> tuple[float, np.ndarray]:
         """The first guard crossing in (left, t_right]: its time and the state just past it.
 
         The crossing is first estimated on the cubic Hermite interpolant of the
@@ -707,7 +718,7 @@ class HybridSimulator:
         """
         tol = self.options.guard_tol
         ta, Xa, Za = left
-        gmin, offsets = self._guard_min(Xa), self.machine.offsets(run.log)
+        gmin = self._guard_min(Xa)
 
         def f(X: np.ndarray, tau: float) -> float:
             return float(gmin(1, tau, X, U, offsets)[0][0, 0]) + tol  # (the rate, its second output, unused)
@@ -870,26 +881,28 @@ class HybridSimulator:
         n = run.row
         names = self.model.state_names
         Xo, Uo, To = run.Xo[:, :n], run.Uo[:, :n], run.To[:n]
-        sig: dict[str, np.ndarray] = {"t": np.asarray(run.grid[:n], dtype=float)}
+        sig: dict[str, np.ndarray] = {"t": np.array(run.grid[:n], dtype=float)}
         table = self._kernels["outputs"](n, To, Xo, Uo)[0] if n else np.zeros((len(self._output_names), 0))
         vals = dict(zip(self._output_names, table))
         stored = vals.pop("E_stored")
         sig.update(vals)
-        for name in names:
+        states = np.array(Xo, order="C")  # one copy: each state a contiguous row
+        for name, row in zip(names, states):
             if name not in ("tire_mode", "brake"):
-                sig[name] = Xo[names.index(name)].copy()
-        codes = np.rint(Xo[names.index("tire_mode")]).astype(int)
-        if n and not np.isin(codes, [int(m) for m in TireMode]).all():  # pragma: no cover - a broken invariant
+                sig[name] = row
+        codes = np.rint(states[names.index("tire_mode")]).astype(int)
+        # (the TireMode codes are the integers -2..2)
+        if n and not (min(TireMode) <= codes.min() and codes.max() <= max(TireMode)):  # pragma: no cover
             raise SolverError(f"internal tire mode codes {sorted(set(codes.tolist()))} are not TireMode codes")
         sig["mode"] = np.sign(codes)
-        sig["brake"] = np.rint(Xo[names.index("brake")]).astype(int)
+        sig["brake"] = np.rint(states[names.index("brake")]).astype(int)
         sig["E_stored"] = stored
         if "V_x" not in names:
             sig["V_x"], sig["Omega"] = vals["V_x"], vals["Omega"]
         columns = list(RESULT_COLUMNS) + [c for c in ("u", "Omega_t") if c in names] + list(EXTRA_COLUMNS)
         if "Omega_t" not in names:
             sig.pop("Omega_t", None)
-        diagnostics = {"corrected_rows": int(np.sum(vals.get("corrected", np.zeros(0)) > 0.5))}
+        diagnostics = {"corrected_rows": int(np.count_nonzero(vals["corrected"] > 0.5)) if "corrected" in vals else 0}
         stats: dict[str, Any] = dict(run.stats)
         stats["events"] = len(run.log.events)
         stats["wall_time_s"] = time.perf_counter() - run.wall

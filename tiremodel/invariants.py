@@ -145,14 +145,13 @@ def _rules(params: TireParameters, rtol: float, atol: float, v_rtol: float) -> l
     def near(a: np.ndarray, b: np.ndarray) -> np.ndarray:
         return np.abs(a - b) <= rtol * np.abs(b) + atol
 
-    def slipping(s: dict[str, np.ndarray]) -> np.ndarray:
-        return s["mode"] != 0
-
-    def loaded(s: dict[str, np.ndarray]) -> np.ndarray:
-        return s["N_eff"] > 0
+    # ``s`` carries the masks every rule shares, made once by find_violations: slipping, traction, loaded
 
     def finite(s: dict[str, np.ndarray]) -> np.ndarray:
-        return ~np.all([np.isfinite(s[c]) for c in _COLUMNS], axis=0)
+        ok = np.isfinite(s[_COLUMNS[0]])
+        for c in _COLUMNS[1:]:
+            ok &= np.isfinite(s[c])
+        return ~ok
 
     def bad_limits(s: dict[str, np.ndarray]) -> np.ndarray:
         return ~(near(s["F_s"], s["mu_s"] * s["N_eff"]) & near(s["F_k"], s["mu_k"] * s["N_eff"]))
@@ -160,28 +159,28 @@ def _rules(params: TireParameters, rtol: float, atol: float, v_rtol: float) -> l
     return [
         _Rule("non-finite", "a value is not finite", finite,
               lambda s, i: ", ".join(f"{c} = {float(s[c][i])}" for c in _COLUMNS if not np.isfinite(s[c][i]))),
-        _Rule("mode value", "mode is not -1, 0 or +1", lambda s: ~np.isin(s["mode"], (-1, 0, 1)),
+        _Rule("mode value", "mode is not -1, 0 or +1", lambda s: s["slipping"] & (np.abs(s["mode"]) != 1),
               _quote(mode="")),
         _Rule("friction limits", "F_s != mu_s*N_eff or F_k != mu_k*N_eff", bad_limits,
               _quote(F_s="N", F_k="N", mu_s="", mu_k="", N_eff="N")),
         _Rule("positive work", "friction does positive work while slipping",
-              lambda s: slipping(s) & (s["F_x"] * s["v_s"] < -(atol * np.abs(s["v_s"]) + (s["F_k"] + atol) * v_tol)),
+              lambda s: s["slipping"] & (s["F_x"] * s["v_s"] < -(atol * np.abs(s["v_s"]) + (s["F_k"] + atol) * v_tol)),
               _quote(F_x="N", v_s="m/s")),
         _Rule("missed reversal", "the mode's sign disagrees with v_s (a slip reversal missed)",
-              lambda s: slipping(s) & loaded(s) & (s["mode"] * s["v_s"] < -v_tol),
+              lambda s: s["slipping"] & s["loaded"] & (s["mode"] * s["v_s"] < -v_tol),
               _quote(mode="", v_s="m/s")),
         _Rule("kinetic force", "F_x != mode*F_k while slipping",
-              lambda s: slipping(s) & ~near(s["F_x"], s["mode"] * s["F_k"]),
+              lambda s: s["slipping"] & ~near(s["F_x"], s["mode"] * s["F_k"]),
               _quote(mode="", F_x="N", F_k="N")),
         _Rule("static limit", "|F_x| > F_s = mu_s*N_eff in traction",
-              lambda s: ~slipping(s) & (np.abs(s["F_x"]) > (1 + rtol) * s["F_s"] + atol),
+              lambda s: s["traction"] & (np.abs(s["F_x"]) > (1 + rtol) * s["F_s"] + atol),
               _quote(F_x="N", F_s="N")),
         _Rule("traction unloaded", "traction with N below F_vertical_threshold",
-              lambda s: ~slipping(s) & ~loaded(s),
+              lambda s: s["traction"] & ~s["loaded"],
               lambda s, i: f"N = {_num(float(s['N'][i]), 'N')}, "
                            f"F_vertical_threshold = {_num(params.F_vertical_threshold, 'N')}"),
         _Rule("traction slipping", "|v_s| > v_traction_threshold in traction",
-              lambda s: ~slipping(s) & (np.abs(s["v_s"]) > params.v_traction_threshold),
+              lambda s: s["traction"] & (np.abs(s["v_s"]) > params.v_traction_threshold),
               _quote(v_s="m/s")),
     ]
 
@@ -216,6 +215,9 @@ def find_violations(result: SimulationResult, params: TireParameters, *, rtol: f
         return []
     s["mode"] = np.where(np.isfinite(s["mode"]), s["mode"], 0.5)  # a non-finite mode is no valid mode
     s["N_eff"] = np.where(s["N"] >= params.F_vertical_threshold, s["N"], 0.0)
+    s["slipping"] = s["mode"] != 0
+    s["traction"] = ~s["slipping"]
+    s["loaded"] = s["N_eff"] > 0
     found = []
     with np.errstate(invalid="ignore"):
         for rule in _rules(params, rtol, atol, v_rtol):

@@ -204,27 +204,34 @@ class CompiledKernel(Kernel):
             self._in[i] = b.ctypes.data
         for j, b in enumerate(self._bufs_out):
             self._out[j] = b.ctypes.data
+        # the pointer arrays as c_void_p once: ctypes converts these at a call without looking at the arrays
+        self._ptrs = [ctypes.c_void_p(ctypes.addressof(a)) for a in (self._in, self._in_stride, self._out,
+                                                                     self._out_stride)]
 
     def __call__(self, n: int, *args: ArrayLike) -> list[np.ndarray]:
         if n >= _IN_PLACE:
             return self._in_place(n, args)
         if n > self._cap:
             self._grow(max(n, 2 * self._cap))
-        strides = self._in_stride
+        strides, bufs, numels = self._in_stride, self._bufs_in, self.numel_in
         for i, a in enumerate(args):
-            numel = self.numel_in[i]
-            flat = (a if type(a) is np.ndarray else np.asarray(a, dtype=float)).ravel(order="F")
-            k = flat.size
+            numel = numels[i]
+            if type(a) is float and numel == 1:  # a scalar shared by the points
+                bufs[i][0] = a
+                strides[i] = 0
+                continue
+            a = a if type(a) is np.ndarray else np.asarray(a, dtype=float)
+            k = a.size
             if k == numel:
                 strides[i] = 0
             elif k == numel * n:
                 strides[i] = numel
             else:
-                _per_point(flat, numel, n, self.function.name(), i)  # raises
-            self._bufs_in[i][:k] = flat
-        if self._fn(n, self._in, strides, self._out, self._out_stride):
+                _per_point(a, numel, n, self.function.name(), i)  # raises
+            bufs[i][:k] = a.ravel(order="F") if a.ndim > 1 else a
+        if self._fn(n, *self._ptrs):
             raise RuntimeError(f"{self.function.name()} failed")
-        return [b[: numel * n].reshape(numel, n, order="F").copy() for b, numel in zip(self._bufs_out, self.numel_out)]
+        return [b[: numel * n].copy().reshape(numel, n, order="F") for b, numel in zip(self._bufs_out, self.numel_out)]
 
     def _in_place(self, n: int, args: tuple[ArrayLike, ...]) -> list[np.ndarray]:
         """A call of many points: the library reads the arguments and writes the results where they are."""

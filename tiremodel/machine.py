@@ -116,8 +116,11 @@ class ModeMachine:
         offset = ca.SX.sym("offset", len(self.specs))  # 1e30 disarms a guard for a segment
         self._min_parts = (t, X, U, offset, q, scales)
         self._min: dict[tuple[int, ...], ca.Function] = {}
+        self._offsets: dict[frozenset[int], np.ndarray] = {}
         self.names = tuple(s.name for s in self.specs)
-        self._info, self._info_names = BufferedFunction(model.info), model.info.name_out()
+        # the mode quantities stacked in one vector: one buffer to read instead of one per output
+        self._info_names = model.info.name_out()
+        self._info = BufferedFunction(ca.Function("mode_info_stacked", [t, X, U], [ca.vertcat(*model.info(t, X, U))]))
         self._guards = BufferedFunction(self.guards)
         self._lock_reset, self._brake_lock = BufferedFunction(model.lock_reset), BufferedFunction(model.brake_lock)
         self._stored, self._z = BufferedFunction(model.stored_energy), BufferedFunction(model.z_guess)
@@ -140,8 +143,7 @@ class ModeMachine:
     # -- numeric views of the plant's functions -------------------------------------------
     def info(self, t: float, X: np.ndarray, U: np.ndarray) -> dict[str, float]:
         """The plant's mode quantities at (t, X, U), as floats."""
-        values = self._info(t, X, U)
-        return {name: float(v[0, 0]) for name, v in zip(self._info_names, values)}
+        return dict(zip(self._info_names, self._info(t, X, U)[0].ravel().tolist()))
 
     @staticmethod
     def state_after(reset: BufferedFunction, X: np.ndarray) -> np.ndarray:
@@ -197,11 +199,15 @@ class ModeMachine:
         guard, so that V_x = 0 exactly has stopped too ("the first t > 0 with
         V_x <= 0"); 0 for the others.
         """
-        off = np.zeros(len(self.specs))
-        stop = self.index(Transition.STOP)
-        if stop is not None:
-            off[stop] = -2 * self.guard_tol
-        off[list(log.disarmed)] = 1e30
+        off = self._offsets.get(log.disarmed)
+        if off is None:
+            off = np.zeros(len(self.specs))
+            stop = self.index(Transition.STOP)
+            if stop is not None:
+                off[stop] = -2 * self.guard_tol
+            off[list(log.disarmed)] = 1e30
+            off.setflags(write=False)  # shared by every call with these guards disarmed
+            self._offsets[log.disarmed] = off
         return off
 
     def crossed(self, t: float, X: np.ndarray, U: np.ndarray, log: EventLog) -> list[int]:
