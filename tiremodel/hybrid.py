@@ -274,7 +274,8 @@ class HybridSimulator:
     def integrator(self, n: int, calc_ic: bool = False, narrow: int = 0, first_step: int = 0) -> ca.Function:
         """The IDAS integrator over ``n`` equal steps (built on first use, then reused).
 
-        ``narrow = k > 0``: two points instead, at 1 - 2**-k and 1 of the step
+        Its outputs are the start (column 0: X as given, Z as IDAS starts from
+        it) and the ``n`` points. ``narrow = k > 0``: two points instead, at 1 - 2**-k and 1 of the step
         (the two sides of a bracket around a crossing, in one call).
 
         ``calc_ic``: IDAS computes consistent initial derivatives (IDACalcIC)
@@ -299,7 +300,8 @@ class HybridSimulator:
                 opts["step0"] = 1e-7
             elif first_step:
                 opts["step0"] = 4.0 ** -first_step
-            grid = [1.0 - 2.0**-narrow, 1.0] if narrow else [float(k) for k in range(1, n + 1)]
+            # a stretch's grid starts with its start (IDAS copies it out): its columns are the stretch's own table
+            grid = [1.0 - 2.0**-narrow, 1.0] if narrow else [float(k) for k in range(n + 1)]
             name = (f"tire_idas_bracket{narrow}" if narrow else f"tire_idas_{n}") + (
                 f"_ic{first_step}" if calc_ic else "_given_ic")
             F = ca.integrator(name, "idas", self._dae, 0.0, grid, opts)
@@ -681,6 +683,10 @@ class HybridSimulator:
                  h: float) -> tuple[np.ndarray, np.ndarray]:
         """X and Z at the start and at up to ``m`` steps of ``h`` from ``pos``, in one IDAS call (as columns).
 
+        The arrays may be views of the integrator's buffers, valid until that
+        integrator is called again (a stretch of the same size and start; a
+        location call never uses a stretch's integrator).
+
         Integrators are built for few sizes (:func:`~tiremodel.kernels.call_size`),
         so the call is made over the next size up and the steps past ``m`` are
         dropped (at most an eighth more, on the current inputs' piece: one
@@ -695,15 +701,12 @@ class HybridSimulator:
                 calc_ic, first = self._starts(h)[0]
                 out = self.stepper(n, calc_ic, 0, first)(X, Z, _params(pos, h, U))
                 run.stats["integrator_calls"] += 1
-                P, Q = np.empty((self.nx, m + 1), order="F"), np.empty((2, m + 1), order="F")
-                P[:, 0], Q[:, 0], P[:, 1:], Q[:, 1:] = X, Z, out[0][:, :m], out[1][:, :m]
-                return P, Q
+                return out[0][:, :m + 1], out[1][:, :m + 1]  # (views of the integrator's buffers: no copy)
             except RuntimeError:
                 run.stats["failed_calls"] += 1
             finally:
                 run.stats["integrators_built"] += len(self._integrators) - built
-        xs, zs = self._call(run, call_size(m), X, Z, U, pos, h)
-        return np.column_stack([X, xs]), np.column_stack([Z, zs])
+        return self._call(run, call_size(m), X, Z, U, pos, h, start=True)
 
     def _locate(self, run: _Run, left: tuple[float, np.ndarray, np.ndarray], t_right: float, X_right: np.ndarray,
                 Z_right: np.ndarray, U: np.ndarray, offsets: np.ndarray) -> tuple[float, np.ndarray]:
@@ -812,8 +815,10 @@ class HybridSimulator:
         return tb, Xb
 
     def _call(self, run: _Run, n: int, X: np.ndarray, Z: np.ndarray, U: np.ndarray, pos: float, h: float,
-              location: bool = False, depth: int = 0) -> tuple[np.ndarray, np.ndarray]:
+              location: bool = False, depth: int = 0, start: bool = False) -> tuple[np.ndarray, np.ndarray]:
         """One IDAS call over ``n`` steps of length ``h`` from segment time ``pos``: X and Z after each.
+
+        ``start``: the start as column 0 too.
 
         The attempts start IDAS as :meth:`_starts` orders them (a stretch from
         consistent derivatives, then from zero ones; a location call the other
@@ -828,7 +833,8 @@ class HybridSimulator:
                 try:
                     out = self.stepper(n, calc_ic, 0, first)(X, Z, _params(pos, h, U))
                     run.stats["location_calls" if location else "integrator_calls"] += 1
-                    return out[0].copy(), out[1].copy()
+                    cols = slice(0 if start else 1, None)
+                    return out[0][:, cols].copy(), out[1][:, cols].copy()
                 except RuntimeError as exc:
                     run.stats["failed_calls"] += 1
                     error = exc
@@ -840,13 +846,15 @@ class HybridSimulator:
             msg = lines[-1] if lines else "IDAS failed"
             raise SolverError(f"t = {t_fail:.6g} s: IDAS failed: {msg}", t_fail, msg) from None
         parts, length = (n, h) if n > 1 else (2, h / 2)
-        xs, zs = np.zeros((self.nx, parts)), np.zeros((2, parts))
-        for j in range(parts):
+        xs, zs = np.zeros((self.nx, parts + 1)), np.zeros((2, parts + 1))
+        xs[:, 0], zs[:, 0] = X, Z
+        for j in range(1, parts + 1):
             xj, zj = self._call(run, 1, X, Z, U, pos, length, location, depth + 1)
             X, Z = xj[:, 0], zj[:, 0]
             xs[:, j], zs[:, j] = X, Z
             pos += length
-        return (xs, zs) if n > 1 else (xs[:, -1:], zs[:, -1:])
+        keep: slice | list[int] = slice(0 if start else 1, None) if n > 1 else ([0, -1] if start else [-1])
+        return xs[:, keep], zs[:, keep]
 
     def _store_stop(self, run: _Run, U: np.ndarray) -> None:
         """The last row at the instant the run ended (the stop, or the error stop)."""

@@ -191,6 +191,13 @@ class CompiledKernel(Kernel):
         self._out_stride = (ctypes.c_long * f.n_out())(*self.numel_out)
         self._c = np.array(constants if len(constants) else [0.0], dtype=float)
         self._in[n_in - 1] = self._c.ctypes.data
+        # the pointer arrays of an in-place call (the arguments' own addresses written in at each call)
+        self._ip_in = (ctypes.c_void_p * n_in)()
+        self._ip_in[n_in - 1] = self._c.ctypes.data
+        self._ip_stride = (ctypes.c_long * n_in)()
+        self._ip_out = (ctypes.c_void_p * f.n_out())()
+        self._ip_ptrs = [ctypes.c_void_p(ctypes.addressof(a)) for a in (self._ip_in, self._ip_stride, self._ip_out,
+                                                                        self._out_stride)]
         self._cap = 0
         self._bufs_in: list[np.ndarray] = []
         self._bufs_out: list[np.ndarray] = []
@@ -236,13 +243,18 @@ class CompiledKernel(Kernel):
     def _in_place(self, n: int, args: tuple[ArrayLike, ...]) -> list[np.ndarray]:
         """A call of many points: the library reads the arguments and writes the results where they are."""
         name = self.function.name()
-        flats = [np.asfortranarray(a, dtype=float).ravel(order="F") for a in args]
+        ptrs, strides = self._ip_in, self._ip_stride
+        flats = []
+        for i, (a, numel) in enumerate(zip(args, self.numel_in)):
+            f = a if type(a) is np.ndarray and a.flags.f_contiguous and a.dtype == np.float64 else \
+                np.asfortranarray(a, dtype=float)
+            strides[i] = numel if _per_point(f, numel, n, name, i) else 0
+            ptrs[i] = f.ctypes.data
+            flats.append(f)  # (alive until the call returns)
         outs = [np.empty((numel, n), order="F") for numel in self.numel_out]
-        in_ptr = (ctypes.c_void_p * (len(flats) + 1))(*[f.ctypes.data for f in flats], self._c.ctypes.data)
-        out_ptr = (ctypes.c_void_p * len(outs))(*[o.ctypes.data for o in outs])
-        strides = (ctypes.c_long * (len(flats) + 1))(
-            *[numel if _per_point(f, numel, n, name, i) else 0 for i, (f, numel) in enumerate(zip(flats, self.numel_in))])
-        if self._fn(n, in_ptr, strides, out_ptr, self._out_stride):
+        for j, o in enumerate(outs):
+            self._ip_out[j] = o.ctypes.data
+        if self._fn(n, *self._ip_ptrs):
             raise RuntimeError(f"{name} failed")
         return outs
 
