@@ -555,14 +555,17 @@ class HybridSimulator:
         that no two points are more than ``check_step`` apart.
         """
         ends = np.asarray(rows, dtype=float)
-        flags = np.ones(len(ends), dtype=bool)
         if not len(ends) or abs(ends[-1] - length) > 1e-12:
-            ends, flags = np.append(ends, length), np.append(flags, False)
+            ends = np.append(ends, length)
+            flags = np.ones(len(ends), dtype=bool)
+            flags[-1] = False
+        else:
+            flags = np.ones(len(ends), dtype=bool)
         starts = np.concatenate([[0.0], ends[:-1]])
         step = min(self.options.check_step, self.model.natural_period / 20)
-        parts = np.maximum(1, np.ceil((ends - starts) / step - 1e-9)).astype(int)
-        if (parts == 1).all():
+        if ends[-1] - starts[0] <= step or (ends - starts).max() <= step:  # one part each (no gap beyond a step)
             return ends, flags
+        parts = np.maximum(1, np.ceil((ends - starts) / step - 1e-9)).astype(int)
         owner = np.repeat(np.arange(len(ends)), parts)
         j = np.arange(len(owner)) - np.repeat(np.cumsum(parts) - parts, parts) + 1  # 1..parts within each gap
         points = starts[owner] + (ends - starts)[owner] * j / parts[owner]
@@ -577,6 +580,7 @@ class HybridSimulator:
         pos = 0.0
         Z = self.machine.z(0.0, X, U)
         offsets = machine.offsets(log)  # (the disarmed guards change only from one segment to the next)
+        runs = _gap_runs(points)
         i = 0
         while i < len(points):
             h = points[i] - pos
@@ -585,7 +589,7 @@ class HybridSimulator:
                 i += 1
                 continue
             # the stretch's states with the start as column 0, and its times
-            P, Q = self._stretch(run, self._equal_steps(points, i, pos, h), X, Z, U, pos, h)
+            P, Q = self._stretch(run, self._equal_steps(runs, i, h), X, Z, U, pos, h)
             n = P.shape[1] - 1
             ts = pos + h * np.arange(n + 1)
             ts[0], ts[-1] = pos, points[i + n - 1]
@@ -641,15 +645,16 @@ class HybridSimulator:
         n, tol = len(ts) - 1, self.options.guard_tol
         X0 = P[:, 0]
         g, rate = self._guards_at(X0, U, ts, P, offsets)
-        crossed = np.flatnonzero(g[1:] < -tol)
-        j_cross = int(crossed[0]) if crossed.size else n
+        crossed = g[1:] < -tol
+        j_cross = int(crossed.argmax()) if crossed.any() else n
         # the interpolant on the intervals up to the first crossing, at a few interior points; only where it can
         # dip at all: on [0, 1] it stays above min(g_a, g_b) - 4/27 * (|m_a| + |m_b|) (m = h * rate)
         h = np.diff(ts[: j_cross + 1])
         m = np.abs(rate[: j_cross + 1])
         low = np.minimum(g[:j_cross], g[1: j_cross + 1]) - (4 / 27) * h * (m[:-1] + m[1:])
-        k = np.flatnonzero(low < -tol)
-        if k.size:
+        dips = low < -tol
+        if dips.any():
+            k = np.flatnonzero(dips)
             s = _DIP_POINTS
             hk = h[k]
             cubic = ((2 * s**3 - 3 * s**2 + 1) * g[k] + (s**3 - 2 * s**2 + s) * hk * rate[k]
@@ -670,14 +675,19 @@ class HybridSimulator:
 
         """
         g, rate = self._guard_min(X)(len(ts), ts, xs, U, offsets)
-        return g.ravel(), rate.ravel()
+        return g[0], rate[0]
 
-    def _equal_steps(self, points: np.ndarray, i: int, pos: float, h: float) -> int:
-        """How many points from ``i`` on are ``h`` apart (up to ``chunk``): what one IDAS call can take."""
-        limit = min(self.options.chunk, len(points) - i)
-        gaps = np.diff(points[i:i + limit])
-        unequal = np.flatnonzero(np.abs(gaps - h) > 1e-9 * h)
-        return int(unequal[0]) + 1 if unequal.size else limit
+    def _equal_steps(self, runs: tuple[np.ndarray, np.ndarray], i: int, h: float) -> int:
+        """How many points from ``i`` on are ``h`` apart (up to ``chunk``): what one IDAS call can take.
+
+        ``runs`` is :func:`_gap_runs` of the segment's points.
+        """
+        gaps, changes = runs
+        limit = min(self.options.chunk, len(gaps) + 1 - i)
+        if i >= len(gaps) or abs(gaps[i] - h) > 1e-9 * h:
+            return 1
+        k = int(np.searchsorted(changes, i, side="right"))
+        return min(limit, (int(changes[k]) if k < len(changes) else len(gaps)) - i + 1)
 
     def _stretch(self, run: _Run, m: int, X: np.ndarray, Z: np.ndarray, U: np.ndarray, pos: float,
                  h: float) -> tuple[np.ndarray, np.ndarray]:
@@ -959,6 +969,12 @@ def illinois(evaluate: Callable[[float], tuple[float, Any]], a: float, fa: float
             fb = fb / 2 if kept == 1 else fb
             kept = 1
     return b, payload, b - a <= width
+
+
+def _gap_runs(points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The gaps between consecutive points, and the indices k where gap k differs from gap k - 1 (1e-9 relative)."""
+    gaps = np.diff(points)
+    return gaps, np.flatnonzero(np.abs(gaps[1:] - gaps[:-1]) > 1e-9 * gaps[:-1]) + 1
 
 
 def _params(pos: float, h: float, U: np.ndarray) -> np.ndarray:

@@ -14,6 +14,7 @@ reported before they load).
 
 from __future__ import annotations
 
+import bisect
 import enum
 import math
 from dataclasses import dataclass
@@ -108,10 +109,8 @@ class Profile:
             d(value)/ds on that piece [unit per s or per m]; 0 for held profiles
             and outside the breakpoints.
         """
-        import numpy as np
-
         bp, val = self.breakpoints, self.values
-        k = int(np.searchsorted(bp, s, side="right")) - 1
+        k = bisect.bisect_right(bp, s) - 1  # (the breakpoints are sorted: numpy's searchsorted on a tuple copies it)
         if k < 0:
             return val[0], 0.0
         if k >= len(bp) - 1:
