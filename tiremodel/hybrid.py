@@ -563,7 +563,7 @@ class HybridSimulator:
             flags = np.ones(len(ends), dtype=bool)
         starts = np.concatenate([[0.0], ends[:-1]])
         step = min(self.options.check_step, self.model.natural_period / 20)
-        if ends[-1] - starts[0] <= step or (ends - starts).max() <= step:  # one part each (no gap beyond a step)
+        if (ends - starts).max() <= step * (1 + 1e-9):  # one part each (no gap beyond a step)
             return ends, flags
         parts = np.maximum(1, np.ceil((ends - starts) / step - 1e-9)).astype(int)
         owner = np.repeat(np.arange(len(ends)), parts)
@@ -593,7 +593,7 @@ class HybridSimulator:
             n = P.shape[1] - 1
             ts = pos + h * np.arange(n + 1)
             ts[0], ts[-1] = pos, points[i + n - 1]
-            j, right = self._first_crossed(run, U, ts, P, Q, offsets)
+            j, right, g_left = self._first_crossed(run, U, ts, P, Q, offsets)
             rows = is_row[i:i + j]
             run.store(P[:, 1:], U, ts[1:], slice(0, j) if rows.all() else np.flatnonzero(rows))
             if j == n:
@@ -603,7 +603,7 @@ class HybridSimulator:
             # a guard crossed between point j - 1 (or pos) and ``right`` (point j, or a dip before it):
             # locate it, settle, restart there
             left = (ts[j], P[:, j], Q[:, j])
-            pos, X = self._locate(run, left, *right, U, offsets)
+            pos, X = self._locate(run, left, g_left, right, U, offsets)
             i += j
             run.stats["crossings"] += 1
             self._bound_work(run, log.t_segment + pos)
@@ -629,15 +629,16 @@ class HybridSimulator:
                               f"run; the inputs make the tire chatter", t_abs, "too many events")
 
     def _first_crossed(self, run: _Run, U: np.ndarray, ts: np.ndarray, P: np.ndarray, Q: np.ndarray,
-                       offsets: np.ndarray) -> tuple[int, tuple[float, np.ndarray, np.ndarray]]:
+                       offsets: np.ndarray) -> tuple[int, tuple[float, np.ndarray, np.ndarray, float], float]:
         """The first point of a stretch where a guard has crossed, and the crossed state to locate it from.
 
         ``ts``, ``P`` and ``Q`` are the times, X and Z of the stretch's start
-        (column 0) and of its points. Returns ``(j, (t, X, Z))``: point j (from
-        1: column j) is the first at or before which a guard crossed, and
-        (t, X, Z) a state past the crossing (point j itself, or the bottom of a
-        dip between points j - 1 and j); ``j = len(ts) - 1`` when nothing
-        crossed. A dip is a guard that goes below zero and back between two
+        (column 0) and of its points. Returns ``(j, (t, X, Z, g), g_j)``: point
+        j (counted from 0 after the start: column j + 1) is the first at or
+        before which a guard crossed, (t, X, Z) a state past the crossing (point
+        j itself, or the bottom of a dip between points j - 1 and j) and g the
+        smallest guard there, g_j the smallest guard at the point before (column
+        j); ``j = len(ts) - 1`` when nothing crossed. A dip is a guard that goes below zero and back between two
         points: it shows on the cubic Hermite interpolant of the smallest guard
         through its values and rates at the points, and is confirmed by
         integrating to the interpolant's lowest point.
@@ -645,14 +646,18 @@ class HybridSimulator:
         n, tol = len(ts) - 1, self.options.guard_tol
         X0 = P[:, 0]
         g, rate = self._guards_at(X0, U, ts, P, offsets)
+        if n == 1:  # one step (the part of a step to the next row, mostly): the same tests on two numbers
+            g0, g1 = float(g[0]), float(g[1])
+            if g1 < -tol:
+                return 0, (float(ts[1]), P[:, 1], Q[:, 1], g1), g0
+            if _dip_bound(g0, g1, ts[1] - ts[0], float(rate[0]), float(rate[1])) >= -tol:
+                return 1, (float(ts[1]), P[:, 1], Q[:, 1], g1), g0
         crossed = g[1:] < -tol
         j_cross = int(crossed.argmax()) if crossed.any() else n
         # the interpolant on the intervals up to the first crossing, at a few interior points; only where it can
-        # dip at all: on [0, 1] it stays above min(g_a, g_b) - 4/27 * (|m_a| + |m_b|) (m = h * rate)
+        # dip at all (_dip_bound)
         h = np.diff(ts[: j_cross + 1])
-        m = np.abs(rate[: j_cross + 1])
-        low = np.minimum(g[:j_cross], g[1: j_cross + 1]) - (4 / 27) * h * (m[:-1] + m[1:])
-        dips = low < -tol
+        dips = _dip_bound(g[:j_cross], g[1: j_cross + 1], h, rate[:j_cross], rate[1: j_cross + 1]) < -tol
         if dips.any():
             k = np.flatnonzero(dips)
             s = _DIP_POINTS
@@ -663,11 +668,12 @@ class HybridSimulator:
                 c = int(k[i])
                 t_dip = ts[c] + h[c] * s[int(np.argmin(cubic[:, i])), 0]
                 xd, zd = self._call(run, 1, P[:, c], Q[:, c], U, ts[c], t_dip - ts[c], location=True)
-                if self._guards_at(X0, U, np.array([t_dip]), xd, offsets)[0][0] < -tol:
+                g_dip = float(self._guards_at(X0, U, np.array([t_dip]), xd, offsets)[0][0])
+                if g_dip < -tol:
                     run.stats["dips"] += 1
-                    return int(c), (float(t_dip), xd[:, 0], zd[:, 0])
+                    return int(c), (float(t_dip), xd[:, 0], zd[:, 0], g_dip), float(g[c])
         j = min(j_cross + 1, n)
-        return j_cross, (float(ts[j]), P[:, j], Q[:, j])
+        return j_cross, (float(ts[j]), P[:, j], Q[:, j], float(g[j])), float(g[j_cross])
 
     def _guards_at(self, X: np.ndarray, U: np.ndarray, ts: np.ndarray, xs: np.ndarray,
                    offsets: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -718,9 +724,13 @@ class HybridSimulator:
                 run.stats["integrators_built"] += len(self._integrators) - built
         return self._call(run, call_size(m), X, Z, U, pos, h, start=True)
 
-    def _locate(self, run: _Run, left: tuple[float, np.ndarray, np.ndarray], t_right: float, X_right: np.ndarray,
-                Z_right: np.ndarray, U: np.ndarray, offsets: np.ndarray) -> tuple[float, np.ndarray]:
-        """The first guard crossing in (left, t_right]: its time and the state just past it.
+    def _locate(self, run: _Run, left: tuple[float, np.ndarray, np.ndarray], g_left: float,
+                right: tuple[float, np.ndarray, np.ndarray, float], U: np.ndarray,
+                offsets: np.ndarray) -> tuple[float, np.ndarray]:
+        """The first guard crossing in (left, right]: its time and the state just past it.
+
+        ``left`` is (t, X, Z) and ``right`` (t, X, Z, g); ``g_left`` and ``g``
+        are the smallest armed guard (plus its offset) at the two.
 
         The crossing is first estimated on the cubic Hermite interpolant of the
         states at the two points (their derivatives from the DAE), then
@@ -736,10 +746,11 @@ class HybridSimulator:
         def f(X: np.ndarray, tau: float) -> float:
             return float(gmin(1, tau, X, U, offsets)[0][0, 0]) + tol  # (the rate, its second output, unused)
 
-        fa = f(Xa, ta)
+        t_right, X_right, Z_right, g_right = right
+        fa = g_left + tol
         if fa < 0:  # the left point has crossed already (only at a restart on an input jump): it is the event
             return ta, Xa
-        tb, fb, Xb = t_right, f(X_right, t_right), X_right
+        tb, fb, Xb = t_right, g_right + tol, X_right
         width = tb - ta
         t_est = self._hermite_root(ta, Xa, Za, tb, X_right, Z_right, U, offsets, fa, fb)
         if t_est is not None:
@@ -909,8 +920,7 @@ class HybridSimulator:
             if name not in ("tire_mode", "brake"):
                 sig[name] = row
         codes = np.rint(states[names.index("tire_mode")]).astype(int)
-        # (the TireMode codes are the integers -2..2)
-        if n and not (min(TireMode) <= codes.min() and codes.max() <= max(TireMode)):  # pragma: no cover
+        if n and not (_MODE_CODES[0] <= codes.min() and codes.max() <= _MODE_CODES[-1]):  # pragma: no cover
             raise SolverError(f"internal tire mode codes {sorted(set(codes.tolist()))} are not TireMode codes")
         sig["mode"] = np.sign(codes)
         sig["brake"] = np.rint(states[names.index("brake")]).astype(int)
@@ -971,6 +981,16 @@ def illinois(evaluate: Callable[[float], tuple[float, Any]], a: float, fa: float
     return b, payload, b - a <= width
 
 
+def _dip_bound(g_a: Any, g_b: Any, h: Any, rate_a: Any, rate_b: Any) -> Any:
+    """A lower bound of the cubic Hermite through (g_a, rate_a) and (g_b, rate_b) over an interval of h [s].
+
+    On [0, 1] the cubic stays above min(g_a, g_b) - 4/27 * (|m_a| + |m_b|), m = h * rate (its Hermite basis
+    functions for the slopes reach 4/27 at most): where this bound is not below zero, the interpolant cannot dip.
+    Numbers or arrays (intervals elementwise).
+    """
+    return np.minimum(g_a, g_b) - (4 / 27) * h * (np.abs(rate_a) + np.abs(rate_b))
+
+
 def _gap_runs(points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """The gaps between consecutive points, and the indices k where gap k differs from gap k - 1 (1e-9 relative)."""
     gaps = np.diff(points)
@@ -983,6 +1003,9 @@ def _params(pos: float, h: float, U: np.ndarray) -> np.ndarray:
     p[0], p[1], p[2:] = pos, h, U
     return p
 
+
+_MODE_CODES = sorted(int(m) for m in TireMode)
+assert _MODE_CODES == list(range(_MODE_CODES[0], _MODE_CODES[-1] + 1))  # an interval: a code is valid if inside it
 
 _ROOT_GRID = np.linspace(0.0, 1.0, 34)[1:-1]
 """Where a round of the crossing's estimate looks at the interpolant (fractions of the bracket)."""

@@ -75,6 +75,7 @@ Tolerances (the defaults of the keyword arguments):
 
 from __future__ import annotations
 
+import functools
 from collections.abc import Callable
 from dataclasses import dataclass
 
@@ -139,8 +140,11 @@ def _quote(**cols: str) -> Callable[[dict[str, np.ndarray], int], str]:
     return values
 
 
-def _rules(params: TireParameters, rtol: float, atol: float, v_rtol: float) -> list[_Rule]:
-    v_tol = v_rtol * params.v_traction_threshold
+@functools.lru_cache(maxsize=64)
+def _rules(v_traction_threshold: float, F_vertical_threshold: float, rtol: float, atol: float,
+           v_rtol: float) -> tuple[_Rule, ...]:
+    """The rules for a tire's thresholds [m/s, N] and the tolerances (made once for each)."""
+    v_tol = v_rtol * v_traction_threshold
 
     def near(a: np.ndarray, b: np.ndarray) -> np.ndarray:
         return np.abs(a - b) <= rtol * np.abs(b) + atol
@@ -156,7 +160,7 @@ def _rules(params: TireParameters, rtol: float, atol: float, v_rtol: float) -> l
     def bad_limits(s: dict[str, np.ndarray]) -> np.ndarray:
         return ~(near(s["F_s"], s["mu_s"] * s["N_eff"]) & near(s["F_k"], s["mu_k"] * s["N_eff"]))
 
-    return [
+    return (
         _Rule("non-finite", "a value is not finite", finite,
               lambda s, i: ", ".join(f"{c} = {float(s[c][i])}" for c in _COLUMNS if not np.isfinite(s[c][i]))),
         _Rule("mode value", "mode is not -1, 0 or +1", lambda s: s["slipping"] & (np.abs(s["mode"]) != 1),
@@ -178,11 +182,11 @@ def _rules(params: TireParameters, rtol: float, atol: float, v_rtol: float) -> l
         _Rule("traction unloaded", "traction with N below F_vertical_threshold",
               lambda s: s["traction"] & ~s["loaded"],
               lambda s, i: f"N = {_num(float(s['N'][i]), 'N')}, "
-                           f"F_vertical_threshold = {_num(params.F_vertical_threshold, 'N')}"),
+                           f"F_vertical_threshold = {_num(F_vertical_threshold, 'N')}"),
         _Rule("traction slipping", "|v_s| > v_traction_threshold in traction",
-              lambda s: s["traction"] & (np.abs(s["v_s"]) > params.v_traction_threshold),
+              lambda s: s["traction"] & (np.abs(s["v_s"]) > v_traction_threshold),
               _quote(v_s="m/s")),
-    ]
+    )
 
 
 def find_violations(result: SimulationResult, params: TireParameters, *, rtol: float = FORCE_RTOL,
@@ -220,7 +224,7 @@ def find_violations(result: SimulationResult, params: TireParameters, *, rtol: f
     s["loaded"] = s["N_eff"] > 0
     found = []
     with np.errstate(invalid="ignore"):
-        for rule in _rules(params, rtol, atol, v_rtol):
+        for rule in _rules(params.v_traction_threshold, params.F_vertical_threshold, rtol, atol, v_rtol):
             rows = np.flatnonzero(rule.broken(s))
             if rows.size:
                 i = int(rows[0])
