@@ -223,14 +223,15 @@ class HybridSimulator:
         self.nx = len(model.state_names)
         self.nu = model.n_inputs
         self._integrators: dict[tuple[int, bool, int, int], ca.Function] = {}
-        # every output and the stored energy stacked in one matrix, evaluated on all rows at once; the
-        # algebraic states of a row are its closed form (F_x and T of the mode), exact where IDAS's z is
-        # only as good as its last Newton iteration
+        # every output and the stored energy, evaluated on all rows at once; the algebraic states of a row are
+        # its closed form (F_x and T of the mode), exact where IDAS's z is only as good as its last Newton iteration
         ts, Xs, Zs, Us = ca.SX.sym("t"), ca.SX.sym("X", self.nx), ca.SX.sym("Z", 2), ca.SX.sym("U", self.nu)
         self._output_names = list(model.outputs.name_out()) + ["E_stored"]
         Z_rows = model.z_guess(ts, Xs, Us)
-        stacked = ca.Function("stacked_outputs", [ts, Xs, Us],
-                              [ca.vertcat(*model.outputs(ts, Xs, Z_rows, Us), model.stored_energy(Xs))])
+        # (each output on its own: the kernel writes each as a contiguous row, which the invariants and every
+        # user of the result's columns read faster than a strided row of one table)
+        row_outputs = ca.Function("row_outputs", [ts, Xs, Us],
+                                  [*model.outputs(ts, Xs, Z_rows, Us), model.stored_energy(Xs)])
         # p: segment time at tau = 0 [s], step length [s], then the inputs' piece U (a parameter of the call, not a
         # control: IDAS is given one vector, not a copy of U per output point)
         tau, P = ca.SX.sym("tau"), ca.SX.sym("P", 2)
@@ -242,7 +243,7 @@ class HybridSimulator:
         # the functions evaluated at many points (or often): compiled together into one library shared by every
         # plant of this structure when there is a C compiler (tiremodel.kernels), else on CasADi's VM
         ode_f = ca.Function("plant_ode", [ts, Xs, Zs, Us], [model.dae(ts, Xs, Zs, Us)[0]])
-        hot: dict[Any, ca.Function] = {"outputs": stacked}
+        hot: dict[Any, ca.Function] = {"outputs": row_outputs}
         self._armed = {(int(m), int(b)): self.machine.armed(int(m), int(b)) for m in TireMode for b in BrakeState}
         for state, armed in self._armed.items():
             hot[armed] = self.machine.guard_min(*state)
@@ -911,8 +912,8 @@ class HybridSimulator:
         names = self.model.state_names
         Xo, Uo, To = run.Xo[:, :n], run.Uo[:, :n], run.To[:n]
         sig: dict[str, np.ndarray] = {"t": np.array(run.grid[:n], dtype=float)}
-        table = self._kernels["outputs"](n, To, Xo, Uo)[0] if n else np.zeros((len(self._output_names), 0))
-        vals = dict(zip(self._output_names, table))
+        table = self._kernels["outputs"](n, To, Xo, Uo) if n else [np.zeros((1, 0))] * len(self._output_names)
+        vals = {name: row[0] for name, row in zip(self._output_names, table)}
         stored = vals.pop("E_stored")
         sig.update(vals)
         states = np.array(Xo, order="C")  # one copy: each state a contiguous row
