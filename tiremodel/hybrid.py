@@ -69,10 +69,12 @@ __all__ = ["SolverOptions", "InitialState", "HybridSimulator", "public_mode", "P
 ZENO_COUNT, ZENO_SPAN = 1000, 1e-4
 """A run whose last ZENO_COUNT guard crossings fall within ZENO_SPAN [s] (relative to t) chatters without end."""
 
-FIRST_STEP = 1e-6
-"""IDAS's first step [s] after a restart from consistent derivatives (rounded down to a power of 4 of a step):
-about what the error test at reltol 1e-9 lets a restart of the quarter car take; a larger one is cut by IDAS, a
-smaller one costs a step per halving."""
+FIRST_STEP = 3e-8
+"""IDAS's first step [s] after a restart from consistent derivatives (rounded down to a power of 4 of a step).
+A first step of 1e-6 s passes the error test and is some 5 % faster on the stick/slip benchmark, but each restart
+then leaves up to ten times the tolerance in one state (Omega after a breakaway): over 40 mode changes V_x drifted
+2e-7 m/s from a reltol-1e-12 run (1.7e-9 from zero derivatives). From 3e-8 s the drift is that of the start from
+zero derivatives (V_x 7e-10, Omega 1e-8; energies closer), and the restart still takes fewer steps."""
 
 MAX_RETRY_DEPTH = 8
 """A failed IDAS call is retried in smaller steps down to 2**-7 of its step before it is reported."""
@@ -324,7 +326,7 @@ class HybridSimulator:
 
         A stretch first from consistent derivatives (IDACalcIC) with a first
         step of about :data:`FIRST_STEP` (a power of 4 of the step, so that few
-        integrators are built): some 20 IDAS steps a restart instead of 30; then,
+        integrators are built): fewer IDAS steps a restart; then,
         if that fails, from zero derivatives (IDACalcIC's line search fails where
         a road's friction rises over a millimetre). A ``location`` call (a
         crossing's bracket, regula falsi) the other way round: from zero
