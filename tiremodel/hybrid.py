@@ -180,7 +180,7 @@ class _Run:
     recent_crossings: deque[float] = field(default_factory=lambda: deque(maxlen=ZENO_COUNT))
     stats: dict[str, int] = field(default_factory=lambda: {
         "integrator_calls": 0, "failed_calls": 0, "crossings": 0, "dips": 0, "location_calls": 0,
-        "integrators_built": 0})
+        "integrators_built": 0, "kept_stretches": 0})
 
     def store(self, X: np.ndarray, U: np.ndarray, tau: np.ndarray, cols: np.ndarray | slice) -> None:
         """Append the points ``cols`` of a stretch (states as columns) as output rows.
@@ -596,26 +596,55 @@ class HybridSimulator:
             n = P.shape[1] - 1
             ts = pos + h * np.arange(n + 1)
             ts[0], ts[-1] = pos, points[i + n - 1]
-            j, right, g_left = self._first_crossed(run, U, ts, P, Q, offsets)
-            rows = is_row[i:i + j]
-            run.store(P[:, 1:], U, ts[1:], slice(0, j) if rows.all() else np.flatnonzero(rows))
-            if j == n:
-                X, Z, pos = P[:, -1], Q[:, -1], points[i + n - 1]
-                i += n
-                continue
-            # a guard crossed between point j - 1 (or pos) and ``right`` (point j, or a dip before it):
-            # locate it, settle, restart there
-            left = (ts[j], P[:, j], Q[:, j])
-            pos, X = self._locate(run, left, g_left, right, U, offsets)
-            i += j
-            run.stats["crossings"] += 1
-            self._bound_work(run, log.t_segment + pos)
-            X, U = machine.settle(log, pos, X, U)
-            if log.stop is not None:
-                self._store_stop(run, U)
-                return X
-            Z = self.machine.z(pos, X, U)
+            while True:  # the stretch, then what is left of it after a transition that keeps the equations
+                j, right, g_left = self._first_crossed(run, U, ts, P, Q, offsets)
+                rows = is_row[i:i + j]
+                run.store(P[:, 1:], U, ts[1:], slice(0, j) if rows.all() else np.flatnonzero(rows))
+                if j == n:
+                    X, Z, pos = P[:, -1], Q[:, -1], points[i + n - 1]
+                    i += n
+                    break
+                # a guard crossed between point j - 1 (or pos) and ``right`` (point j, or a dip before it):
+                # locate it, settle, restart there
+                left = (ts[j], P[:, j], Q[:, j])
+                pos, X_past = self._locate(run, left, g_left, right, U, offsets)
+                i += j
+                run.stats["crossings"] += 1
+                self._bound_work(run, log.t_segment + pos)
+                X, U_after = machine.settle(log, pos, X_past, U)
+                if log.stop is not None:
+                    self._store_stop(run, U_after)
+                    return X
+                Z = self.machine.z(pos, X, U_after)
+                if U_after is U and pos < ts[j + 1] - 1e-13 * max(1.0, abs(pos)) \
+                        and self._same_equations(X_past, X):
+                    # only the armed guards changed (the band entered or left): the stretch's points past the
+                    # crossing were integrated with the equations of the new mode, so IDAS need not restart;
+                    # they are looked at again with the new mode's guards
+                    ts = np.concatenate([[pos], ts[j + 1:]])
+                    P, Q = np.column_stack([X, P[:, j + 1:]]), np.column_stack([Z, Q[:, j + 1:]])
+                    P[machine.i_mode] = X[machine.i_mode]
+                    n -= j
+                    run.stats["kept_stretches"] += 1
+                    continue
+                U = U_after
+                break
         return X
+
+    def _same_equations(self, before: np.ndarray, after: np.ndarray) -> bool:
+        """Whether a transition from state ``before`` to ``after`` leaves the plant's DAE as it was.
+
+        The DAE reads the tire mode only as traction or not and as the side of
+        the slip (tiremodel.plants): entering or leaving the band changes the
+        armed guards, not the equations. Every other state must be unchanged.
+        """
+        im = self.machine.i_mode
+        a, b = float(before[im]), float(after[im])
+        if (abs(a) < 0.5) != (abs(b) < 0.5) or (a > 0) != (b > 0):
+            return False
+        changed = before != after
+        changed[im] = False
+        return not changed.any()
 
     def _bound_work(self, run: _Run, t_abs: float) -> None:
         """Refuse a run whose crossings pile up: Zeno chatter, or more than ``max_events`` in all."""
