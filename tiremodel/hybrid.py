@@ -245,34 +245,45 @@ class HybridSimulator:
         # the functions evaluated at many points (or often): compiled together into one library shared by every
         # plant of this structure when there is a C compiler (tiremodel.kernels), else on CasADi's VM
         ode_f = ca.Function("plant_ode", [ts, Xs, Zs, Us], [model.dae(ts, Xs, Zs, Us)[0]])
-        hot: dict[Any, ca.Function] = {"outputs": row_outputs}
+        hermite = self._hermite_state(ode_f)
+        hot: dict[Any, ca.Function] = {"outputs": row_outputs, "hermite_state": hermite}
         self._armed = {(int(m), int(b)): self.machine.armed(int(m), int(b)) for m in TireMode for b in BrakeState}
         for state, armed in self._armed.items():
             hot[armed] = self.machine.guard_min(*state)
-            hot[("hermite", armed)] = self._hermite_guard(hot[armed], ode_f)
+            hot[("hermite", armed)] = self._hermite_guard(hot[armed], hermite)
+        self._band_exit = self.machine.index(Transition.LEAVE_BAND)
         self._kernels = build_kernels(f"tiremodel_{model.name.lower()}", hot, compiled=self.options.compiled)
 
-    def _hermite_guard(self, guard_min: ca.Function, ode: ca.Function) -> ca.Function:
-        """(s, t_a, h, X_a, Z_a, X_b, Z_b, U, offset) -> the smallest guard on the states' cubic Hermite interpolant.
+    def _hermite_state(self, ode: ca.Function) -> ca.Function:
+        """(s, t_a, h, X_a, Z_a, X_b, Z_b, U) -> the states' cubic Hermite interpolant at fraction ``s`` of the interval.
 
         The interpolant runs through (t_a, X_a) and (t_a + h, X_b) with the
-        derivatives of the DAE there (``ode`` at the given Z); ``s`` in [0, 1] is
-        the fraction of the interval, and the discrete states are X_a's. One
-        function, so that a round of the crossing's estimate is one call.
+        derivatives of the DAE there (``ode`` at the given Z); the discrete
+        states are X_a's.
         """
         s, ta, h = ca.SX.sym("s"), ca.SX.sym("t_a"), ca.SX.sym("h")
         Xa, Xb = ca.SX.sym("X_a", self.nx), ca.SX.sym("X_b", self.nx)
         Za, Zb, U = ca.SX.sym("Z_a", 2), ca.SX.sym("Z_b", 2), ca.SX.sym("U", self.nu)
-        offset = ca.SX.sym("offset", guard_min.numel_in(3))
         Da, Db = h * ode(ta, Xa, Za, U), h * ode(ta + h, Xb, Zb, U)
         s2 = s * s
         s3 = s2 * s
         X = (2 * s3 - 3 * s2 + 1) * Xa + (s3 - 2 * s2 + s) * Da + (3 * s2 - 2 * s3) * Xb + (s3 - s2) * Db
         held = [self.machine.i_mode, self.machine.i_brake]
         X = ca.vertcat(*[Xa[i] if i in held else X[i] for i in range(self.nx)])
-        g = guard_min(ta + s * h, X, U, offset)[0]
-        return ca.Function("hermite_" + guard_min.name(), [s, ta, h, Xa, Za, Xb, Zb, U, offset], [g],
-                           ["s", "t_a", "h", "X_a", "Z_a", "X_b", "Z_b", "U", "offset"], ["g_min"])
+        return ca.Function("hermite_state", [s, ta, h, Xa, Za, Xb, Zb, U], [X],
+                           ["s", "t_a", "h", "X_a", "Z_a", "X_b", "Z_b", "U"], ["X"])
+
+    def _hermite_guard(self, guard_min: ca.Function, state: ca.Function) -> ca.Function:
+        """(s, t_a, h, X_a, Z_a, X_b, Z_b, U, offset) -> the smallest guard on the states' interpolant ``state``.
+
+        One function, so that a round of the crossing's estimate is one call.
+        """
+        args = [ca.SX.sym(state.name_in(i), state.sparsity_in(i)) for i in range(state.n_in())]
+        offset = ca.SX.sym("offset", guard_min.numel_in(3))
+        s, ta, h, U = args[0], args[1], args[2], args[7]
+        g = guard_min(ta + s * h, state(*args), U, offset)[0]
+        return ca.Function("hermite_" + guard_min.name(), [*args, offset], [g], [*state.name_in(), "offset"],
+                           ["g_min"])
 
     def integrator(self, n: int, calc_ic: bool = False, narrow: int = 0, first_step: int = 0) -> ca.Function:
         """The IDAS integrator over ``n`` equal steps (built on first use, then reused).
@@ -340,9 +351,13 @@ class HybridSimulator:
         k = min(20, max(1, math.ceil(math.log(max(h, 1e-300) / FIRST_STEP, 4))))
         return (True, k), (False, 0)
 
+    def _discrete(self, X: np.ndarray) -> tuple[int, int]:
+        """The discrete state (tire mode code, brake state) of ``X``."""
+        return int(round(X[self.machine.i_mode])), int(round(X[self.machine.i_brake]))
+
     def _guard_min(self, X: np.ndarray) -> Kernel:
         """(n, t, X, U, offsets) -> the smallest guard armed in the discrete state of ``X`` and its rate, at n points."""
-        return self._kernels[self._armed[(int(round(X[self.machine.i_mode])), int(round(X[self.machine.i_brake])))]]
+        return self._kernels[self._armed[self._discrete(X)]]
 
     # -- inputs ---------------------------------------------------------------------------
     def _inputs(self, inputs: Mapping[str, Profile], t_abs: float, x: float, held_torque: float | None,
@@ -789,6 +804,13 @@ class HybridSimulator:
             # a bracket [t_lo, t_hi] of width delta..2*delta about the estimate, both ends from one IDAS call
             delta = max(self.options.time_tol * max(1.0, abs(run.log.t_segment + tb)), 1e-7 * width)
             t_hi = min(tb, t_est + delta)
+            if self._band_exit in self._armed[self._discrete(Xa)]:
+                # leaving the band changes only the armed guards (the equations stay, so IDAS goes on past it,
+                # _same_equations): the interpolant's state just past its estimate will do, if that is the guard
+                X_hi = self._kernels["hermite_state"](1, (t_hi - ta) / width, ta, width, Xa, Za, X_right, Z_right,
+                                                      U)[0][:, 0]
+                if self.machine.crossed(t_hi, X_hi, U, run.log) == [self._band_exit]:
+                    return t_hi, X_hi
             narrow = max(1, math.ceil(math.log2((t_hi - ta) / (2 * delta))))
             t_lo = t_hi - (t_hi - ta) * 2.0**-narrow
             X_lo, X_hi = self._bracket(run, Xa, Za, U, ta, t_hi, narrow)
@@ -835,8 +857,7 @@ class HybridSimulator:
         estimate gets on IDAS's solution).
         """
         h, tol = tb - ta, self.options.guard_tol
-        kernel = self._kernels[("hermite", self._armed[(int(round(Xa[self.machine.i_mode])),
-                                                         int(round(Xa[self.machine.i_brake])))])]
+        kernel = self._kernels[("hermite", self._armed[self._discrete(Xa)])]
         lo, f_lo, hi, f_hi = 0.0, fa, 1.0, fb
         for _ in range(_ROOT_ROUNDS):
             s = lo + (hi - lo) * _ROOT_GRID
