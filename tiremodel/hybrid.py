@@ -704,13 +704,16 @@ class HybridSimulator:
         # the interpolant on the intervals up to the first crossing, at a few interior points; only where it can
         # dip at all (_dip_bound)
         h = np.diff(ts[: j_cross + 1])
-        dips = _dip_bound(g[:j_cross], g[1: j_cross + 1], h, rate[:j_cross], rate[1: j_cross + 1]) < -tol
+        if j_cross and _dip_bound(g[: j_cross + 1].min(), np.inf, 2 * h.max(), np.abs(rate[: j_cross + 1]).max(),
+                                  0.0) >= -tol:  # (the bound of every interval at once: no interval can dip)
+            dips = np.zeros(0, dtype=bool)
+        else:
+            dips = _dip_bound(g[:j_cross], g[1: j_cross + 1], h, rate[:j_cross], rate[1: j_cross + 1]) < -tol
         if dips.any():
             k = np.flatnonzero(dips)
-            s = _DIP_POINTS
+            s, (b00, b10, b01, b11) = _DIP_POINTS, _DIP_BASIS
             hk = h[k]
-            cubic = ((2 * s**3 - 3 * s**2 + 1) * g[k] + (s**3 - 2 * s**2 + s) * hk * rate[k]
-                     + (-2 * s**3 + 3 * s**2) * g[k + 1] + (s**3 - s**2) * hk * rate[k + 1])
+            cubic = b00 * g[k] + b10 * (hk * rate[k]) + b01 * g[k + 1] + b11 * (hk * rate[k + 1])
             for i in np.flatnonzero((cubic < -tol).any(axis=0)):
                 c = int(k[i])
                 t_dip = ts[c] + h[c] * s[int(np.argmin(cubic[:, i])), 0]
@@ -1068,6 +1071,10 @@ _ROOT_ROUNDS = 3
 
 _DIP_POINTS = np.linspace(0.0, 1.0, 10)[1:-1, None]
 """Where the interpolant of the smallest guard is looked at between two detection points (fractions)."""
+
+_DIP_BASIS = (2 * _DIP_POINTS**3 - 3 * _DIP_POINTS**2 + 1, _DIP_POINTS**3 - 2 * _DIP_POINTS**2 + _DIP_POINTS,
+              3 * _DIP_POINTS**2 - 2 * _DIP_POINTS**3, _DIP_POINTS**3 - _DIP_POINTS**2)
+"""The cubic Hermite basis at those points: the weights of g_a, h*rate_a, g_b and h*rate_b."""
 
 
 def _round_significant(values: np.ndarray, digits: int = 12) -> np.ndarray:
