@@ -16,11 +16,14 @@ How a run goes (tire-model.md, sections 6 and 11):
    points. The smallest armed guard and its rate are evaluated at every
    point, and between points wherever the guard's cubic interpolant could
    dip below zero. At the first point where one is crossed, the crossing is
-   estimated on the cubic Hermite interpolant of the states, bracketed by one
-   IDAS call from the point before (with outputs a hair either side of the
-   estimate), or else located by regula falsi (Illinois) on IDAS's solution;
-   the state just past the crossing goes to the mode machine, and IDAS
-   restarts there.
+   estimated on the cubic Hermite interpolant of the states (one compiled
+   kernel per set of armed guards), bracketed by one IDAS call from the point
+   before (with outputs a hair either side of the estimate), or else located
+   by regula falsi (Illinois) on IDAS's solution; the state just past the
+   crossing goes to the mode machine, and IDAS restarts there, unless the
+   transition kept the equations (the band entered or left without a lock:
+   only the armed guards change; the band's exit is then placed on the
+   interpolant), where the stretch's points past it are kept.
 4. The outputs are evaluated on the grid from the plant's ``outputs`` function,
    and the physical invariants are checked on every row
    (:func:`tiremodel.invariants.check_invariants`).
@@ -344,7 +347,8 @@ class HybridSimulator:
         derivatives IDAS's first steps are tiny, so its solution near the left
         point agrees with the stretch's interpolant to far below the tolerance,
         and the bracket about the interpolant's estimate holds (from consistent
-        derivatives one in ten brackets missed, each costing two more calls).
+        derivatives one bracket in six to one in two missed, each costing two
+        more calls).
         """
         if location:
             return (False, 0), (True, 0)
