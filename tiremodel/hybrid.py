@@ -689,10 +689,11 @@ class HybridSimulator:
         before which a guard crossed, (t, X, Z) a state past the crossing (point
         j itself, or the bottom of a dip between points j - 1 and j) and g the
         smallest guard there, g_j the smallest guard at the point before (column
-        j); ``j = len(ts) - 1`` when nothing crossed. A dip is a guard that goes below zero and back between two
-        points: it shows on the cubic Hermite interpolant of the smallest guard
-        through its values and rates at the points, and is confirmed by
-        integrating to the interpolant's lowest point.
+        j); ``j = len(ts) - 1`` when nothing crossed. A dip is a guard that goes
+        below zero and back between two points: it shows on the cubic Hermite
+        interpolant of the smallest guard through its values and rates at the
+        points, and is confirmed by integrating to the interpolant's lowest
+        point.
         """
         n, tol = len(ts) - 1, self.options.guard_tol
         X0 = P[:, 0]
