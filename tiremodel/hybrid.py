@@ -16,11 +16,14 @@ How a run goes (tire-model.md, sections 6 and 11):
    points. The smallest armed guard and its rate are evaluated at every
    point, and between points wherever the guard's cubic interpolant could
    dip below zero. At the first point where one is crossed, the crossing is
-   estimated on the cubic Hermite interpolant of the states, bracketed by one
-   IDAS call from the point before (with outputs a hair either side of the
-   estimate), or else located by regula falsi (Illinois) on IDAS's solution;
-   the state just past the crossing goes to the mode machine, and IDAS
-   restarts there.
+   estimated on the cubic Hermite interpolant of the states (one compiled
+   kernel per set of armed guards), bracketed by one IDAS call from the point
+   before (with outputs a hair either side of the estimate), or else located
+   by regula falsi (Illinois) on IDAS's solution; the state just past the
+   crossing goes to the mode machine, and IDAS restarts there, unless the
+   transition kept the equations (the band entered or left without a lock:
+   only the armed guards change; the band's exit is then placed on the
+   interpolant), where the stretch's points past it are kept.
 4. The outputs are evaluated on the grid from the plant's ``outputs`` function,
    and the physical invariants are checked on every row
    (:func:`tiremodel.invariants.check_invariants`).
@@ -68,6 +71,13 @@ __all__ = ["SolverOptions", "InitialState", "HybridSimulator", "public_mode", "P
 
 ZENO_COUNT, ZENO_SPAN = 1000, 1e-4
 """A run whose last ZENO_COUNT guard crossings fall within ZENO_SPAN [s] (relative to t) chatters without end."""
+
+FIRST_STEP = 3e-8
+"""IDAS's first step [s] after a restart from consistent derivatives (rounded down to a power of 4 of a step).
+A first step of 1e-6 s passes the error test and is some 5 % faster on the stick/slip benchmark, but each restart
+then leaves up to ten times the tolerance in one state (Omega after a breakaway): over 40 mode changes V_x drifted
+2e-7 m/s from a reltol-1e-12 run (1.7e-9 from zero derivatives). From 3e-8 s the drift is that of the start from
+zero derivatives (V_x 7e-10, Omega 1e-8; energies closer), and the restart still takes fewer steps."""
 
 MAX_RETRY_DEPTH = 8
 """A failed IDAS call is retried in smaller steps down to 2**-7 of its step before it is reported."""
@@ -173,14 +183,14 @@ class _Run:
     recent_crossings: deque[float] = field(default_factory=lambda: deque(maxlen=ZENO_COUNT))
     stats: dict[str, int] = field(default_factory=lambda: {
         "integrator_calls": 0, "failed_calls": 0, "crossings": 0, "dips": 0, "location_calls": 0,
-        "integrators_built": 0})
+        "integrators_built": 0, "kept_stretches": 0})
 
-    def store(self, X: np.ndarray, U: np.ndarray, tau: np.ndarray, cols: np.ndarray) -> None:
+    def store(self, X: np.ndarray, U: np.ndarray, tau: np.ndarray, cols: np.ndarray | slice) -> None:
         """Append the points ``cols`` of a stretch (states as columns) as output rows.
 
         A row keeps its state, inputs and segment time; its algebraic states are
         its closed form, evaluated with the outputs."""
-        k = len(cols)
+        k = len(range(*cols.indices(X.shape[1]))) if isinstance(cols, slice) else len(cols)
         if k:
             rows = slice(self.row, self.row + k)
             self.Xo[:, rows], self.To[rows] = X[:, cols], tau[cols]
@@ -217,15 +227,16 @@ class HybridSimulator:
         self.machine = ModeMachine(model, params, self.options.guard_tol)
         self.nx = len(model.state_names)
         self.nu = model.n_inputs
-        self._integrators: dict[tuple[int, bool, int], ca.Function] = {}
-        # every output and the stored energy stacked in one matrix, evaluated on all rows at once; the
-        # algebraic states of a row are its closed form (F_x and T of the mode), exact where IDAS's z is
-        # only as good as its last Newton iteration
+        self._integrators: dict[tuple[int, bool, int, int], ca.Function] = {}
+        # every output and the stored energy, evaluated on all rows at once; the algebraic states of a row are
+        # its closed form (F_x and T of the mode), exact where IDAS's z is only as good as its last Newton iteration
         ts, Xs, Zs, Us = ca.SX.sym("t"), ca.SX.sym("X", self.nx), ca.SX.sym("Z", 2), ca.SX.sym("U", self.nu)
         self._output_names = list(model.outputs.name_out()) + ["E_stored"]
         Z_rows = model.z_guess(ts, Xs, Us)
-        stacked = ca.Function("stacked_outputs", [ts, Xs, Us],
-                              [ca.vertcat(*model.outputs(ts, Xs, Z_rows, Us), model.stored_energy(Xs))])
+        # (each output on its own: the kernel writes each as a contiguous row, which the invariants and every
+        # user of the result's columns read faster than a strided row of one table)
+        row_outputs = ca.Function("row_outputs", [ts, Xs, Us],
+                                  [*model.outputs(ts, Xs, Z_rows, Us), model.stored_energy(Xs)])
         # p: segment time at tau = 0 [s], step length [s], then the inputs' piece U (a parameter of the call, not a
         # control: IDAS is given one vector, not a copy of U per output point)
         tau, P = ca.SX.sym("tau"), ca.SX.sym("P", 2)
@@ -233,26 +244,66 @@ class HybridSimulator:
         self._dae = {"t": tau, "x": Xs, "z": Zs, "p": ca.vertcat(P, Us), "ode": P[1] * ode, "alg": alg}
         self._channel = {ch: k for k, ch in enumerate(model.channels)}
         self._buffered: dict[tuple[Any, ...], BufferedFunction] = {}
+        self._last_grid: tuple[tuple[float, float] | None, np.ndarray] = (None, np.zeros(0))
         # the functions evaluated at many points (or often): compiled together into one library shared by every
         # plant of this structure when there is a C compiler (tiremodel.kernels), else on CasADi's VM
         ode_f = ca.Function("plant_ode", [ts, Xs, Zs, Us], [model.dae(ts, Xs, Zs, Us)[0]])
-        hot: dict[Any, ca.Function] = {"outputs": stacked, "ode": ode_f}
+        hermite = self._hermite_state(ode_f)
+        hot: dict[Any, ca.Function] = {"outputs": row_outputs, "hermite_state": hermite}
         self._armed = {(int(m), int(b)): self.machine.armed(int(m), int(b)) for m in TireMode for b in BrakeState}
-        hot.update({armed: self.machine.guard_min(*state) for state, armed in self._armed.items()})
+        for state, armed in self._armed.items():
+            hot[armed] = self.machine.guard_min(*state)
+            hot[("hermite", armed)] = self._hermite_guard(hot[armed], hermite)
+        self._band_exit = self.machine.index(Transition.LEAVE_BAND)
         self._kernels = build_kernels(f"tiremodel_{model.name.lower()}", hot, compiled=self.options.compiled)
 
-    def integrator(self, n: int, calc_ic: bool = False, narrow: int = 0) -> ca.Function:
+    def _hermite_state(self, ode: ca.Function) -> ca.Function:
+        """(s, t_a, h, X_a, Z_a, X_b, Z_b, U) -> the states' cubic Hermite interpolant at fraction ``s`` of the interval.
+
+        The interpolant runs through (t_a, X_a) and (t_a + h, X_b) with the
+        derivatives of the DAE there (``ode`` at the given Z); the discrete
+        states are X_a's.
+        """
+        s, ta, h = ca.SX.sym("s"), ca.SX.sym("t_a"), ca.SX.sym("h")
+        Xa, Xb = ca.SX.sym("X_a", self.nx), ca.SX.sym("X_b", self.nx)
+        Za, Zb, U = ca.SX.sym("Z_a", 2), ca.SX.sym("Z_b", 2), ca.SX.sym("U", self.nu)
+        Da, Db = h * ode(ta, Xa, Za, U), h * ode(ta + h, Xb, Zb, U)
+        s2 = s * s
+        s3 = s2 * s
+        X = (2 * s3 - 3 * s2 + 1) * Xa + (s3 - 2 * s2 + s) * Da + (3 * s2 - 2 * s3) * Xb + (s3 - s2) * Db
+        held = [self.machine.i_mode, self.machine.i_brake]
+        X = ca.vertcat(*[Xa[i] if i in held else X[i] for i in range(self.nx)])
+        return ca.Function("hermite_state", [s, ta, h, Xa, Za, Xb, Zb, U], [X],
+                           ["s", "t_a", "h", "X_a", "Z_a", "X_b", "Z_b", "U"], ["X"])
+
+    def _hermite_guard(self, guard_min: ca.Function, state: ca.Function) -> ca.Function:
+        """(s, t_a, h, X_a, Z_a, X_b, Z_b, U, offset) -> the smallest guard on the states' interpolant ``state``.
+
+        One function, so that a round of the crossing's estimate is one call.
+        """
+        args = [ca.SX.sym(state.name_in(i), state.sparsity_in(i)) for i in range(state.n_in())]
+        offset = ca.SX.sym("offset", guard_min.numel_in(3))
+        s, ta, h, U = args[0], args[1], args[2], args[7]
+        g = guard_min(ta + s * h, state(*args), U, offset)[0]
+        return ca.Function("hermite_" + guard_min.name(), [*args, offset], [g], [*state.name_in(), "offset"],
+                           ["g_min"])
+
+    def integrator(self, n: int, calc_ic: bool = False, narrow: int = 0, first_step: int = 0) -> ca.Function:
         """The IDAS integrator over ``n`` equal steps (built on first use, then reused).
 
-        ``narrow = k > 0``: two points instead, at 1 - 2**-k and 1 of the step
+        Its outputs are the start (column 0: X as given, Z as IDAS starts from
+        it) and the ``n`` points. ``narrow = k > 0``: two points instead, at 1 - 2**-k and 1 of the step
         (the two sides of a bracket around a crossing, in one call).
 
         ``calc_ic``: IDAS computes consistent initial derivatives (IDACalcIC)
-        first; without it (the default) IDAS starts from the given z (the
-        mode's closed form, consistent) and zero derivatives, with a first step
-        of 1e-7 of a step.
+        first, and its first step is ``4**-first_step`` of a step (IDAS's own
+        estimate for ``first_step = 0``); without it IDAS starts from the given z
+        (the mode's closed form, consistent) and zero derivatives, with a first
+        step of 1e-7 of a step (small enough to pass the error test from a wrong
+        derivative).
         """
-        F = self._integrators.get((n, calc_ic, narrow))
+        key = (n, calc_ic, narrow, first_step if calc_ic else 0)
+        F = self._integrators.get(key)
         if F is None:
             opts: dict[str, Any] = {
                 "reltol": self.options.reltol,
@@ -262,25 +313,55 @@ class HybridSimulator:
                 # z (F_x, T) follows x algebraically: its error is the Newton solve's, not the error test's
                 "suppress_algebraic": True,
             }
-            if not calc_ic:  # from z0 and zero derivatives: a first step small enough to pass the error test
+            if not calc_ic:
                 opts["step0"] = 1e-7
-            grid = [1.0 - 2.0**-narrow, 1.0] if narrow else [float(k) for k in range(1, n + 1)]
-            name = (f"tire_idas_bracket{narrow}" if narrow else f"tire_idas_{n}") + ("" if calc_ic else "_given_ic")
+            elif first_step:
+                opts["step0"] = 4.0 ** -first_step
+            # a stretch's grid starts with its start (IDAS copies it out): its columns are the stretch's own table
+            grid = [1.0 - 2.0**-narrow, 1.0] if narrow else [float(k) for k in range(n + 1)]
+            name = (f"tire_idas_bracket{narrow}" if narrow else f"tire_idas_{n}") + (
+                f"_ic{first_step}" if calc_ic else "_given_ic")
             F = ca.integrator(name, "idas", self._dae, 0.0, grid, opts)
-            self._integrators[(n, calc_ic, narrow)] = F
+            self._integrators[key] = F
         return F
 
-    def stepper(self, n: int, calc_ic: bool = False, narrow: int = 0) -> Callable[..., list[np.ndarray]]:
+    def stepper(self, n: int, calc_ic: bool = False, narrow: int = 0,
+                first_step: int = 0) -> Callable[..., list[np.ndarray]]:
         """The integrator as a buffered call: (x0, z0, [pos, h, *U]) -> [xf, zf, ...] (see :meth:`integrator`)."""
-        key = ("idas", n, calc_ic, narrow)
+        key = ("idas", n, calc_ic, narrow, first_step if calc_ic else 0)
         f = self._buffered.get(key)
         if f is None:
-            f = self._buffered[key] = BufferedFunction(self.integrator(n, calc_ic, narrow))
+            f = self._buffered[key] = BufferedFunction(self.integrator(n, calc_ic, narrow, first_step))
         return f
+
+    @staticmethod
+    def _starts(h: float, location: bool = False) -> tuple[tuple[bool, int], ...]:
+        """How a call of steps of ``h`` [s] starts IDAS, in the order tried: (calc_ic, first_step).
+
+        A stretch first from consistent derivatives (IDACalcIC) with a first
+        step of about :data:`FIRST_STEP` (a power of 4 of the step, so that few
+        integrators are built): fewer IDAS steps a restart; then,
+        if that fails, from zero derivatives (IDACalcIC's line search fails where
+        a road's friction rises over a millimetre). A ``location`` call (a
+        crossing's bracket, regula falsi) the other way round: from zero
+        derivatives IDAS's first steps are tiny, so its solution near the left
+        point agrees with the stretch's interpolant to far below the tolerance,
+        and the bracket about the interpolant's estimate holds (from consistent
+        derivatives one bracket in six to one in two missed, each costing two
+        more calls).
+        """
+        if location:
+            return (False, 0), (True, 0)
+        k = min(20, max(1, math.ceil(math.log(max(h, 1e-300) / FIRST_STEP, 4))))
+        return (True, k), (False, 0)
+
+    def _discrete(self, X: np.ndarray) -> tuple[int, int]:
+        """The discrete state (tire mode code, brake state) of ``X``."""
+        return int(round(X[self.machine.i_mode])), int(round(X[self.machine.i_brake]))
 
     def _guard_min(self, X: np.ndarray) -> Kernel:
         """(n, t, X, U, offsets) -> the smallest guard armed in the discrete state of ``X`` and its rate, at n points."""
-        return self._kernels[self._armed[(int(round(X[self.machine.i_mode])), int(round(X[self.machine.i_brake])))]]
+        return self._kernels[self._armed[self._discrete(X)]]
 
     # -- inputs ---------------------------------------------------------------------------
     def _inputs(self, inputs: Mapping[str, Profile], t_abs: float, x: float, held_torque: float | None,
@@ -398,13 +479,10 @@ class HybridSimulator:
         if not (t_end > 0 and dt_out > 0 and math.isfinite(t_end) and math.isfinite(dt_out)):
             raise ValueError("t_end and dt_out must be finite and > 0")
         self._check_plausible(initial, inputs)
-        n_out = int(math.floor(t_end / dt_out + 1e-9))
-        grid = _round_significant(np.arange(n_out + 1) * dt_out)
-        if grid[-1] < t_end - 1e-12:
-            grid = np.append(grid, t_end)
+        grid = self._grid(t_end, dt_out)
         n = len(grid)
         # rows as contiguous columns (column-major), as CasADi reads and writes them
-        run = _Run(grid, np.zeros((self.nx, n), order="F"), np.zeros((self.nu, n), order="F"), np.zeros(n),
+        run = _Run(grid, np.empty((self.nx, n), order="F"), np.empty((self.nu, n), order="F"), np.empty(n),
                    EventLog(), time.perf_counter())
         try:
             self._simulate(run, initial, inputs, t_end, controller, sample_time)
@@ -426,6 +504,18 @@ class HybridSimulator:
             err.partial_result = result
             raise
         return result
+
+    def _grid(self, t_end: float, dt_out: float) -> np.ndarray:
+        """The output times [s]: every ``dt_out`` to 12 significant digits, and ``t_end`` (the last grid, kept)."""
+        key = (t_end, dt_out)
+        if self._last_grid[0] != key:
+            n_out = int(math.floor(t_end / dt_out + 1e-9))
+            grid = _round_significant(np.arange(n_out + 1) * dt_out)
+            if grid[-1] < t_end - 1e-12:
+                grid = np.append(grid, t_end)
+            grid.setflags(write=False)  # a run that stops early writes its stop time into a copy
+            self._last_grid = (key, grid)
+        return self._last_grid[1]
 
     def _simulate(self, run: _Run, initial: InitialState, inputs: Mapping[str, Profile], t_end: float,
                   controller: Controller | None, sample_time: float | None) -> None:
@@ -487,14 +577,17 @@ class HybridSimulator:
         that no two points are more than ``check_step`` apart.
         """
         ends = np.asarray(rows, dtype=float)
-        flags = np.ones(len(ends), dtype=bool)
         if not len(ends) or abs(ends[-1] - length) > 1e-12:
-            ends, flags = np.append(ends, length), np.append(flags, False)
+            ends = np.append(ends, length)
+            flags = np.ones(len(ends), dtype=bool)
+            flags[-1] = False
+        else:
+            flags = np.ones(len(ends), dtype=bool)
         starts = np.concatenate([[0.0], ends[:-1]])
         step = min(self.options.check_step, self.model.natural_period / 20)
-        parts = np.maximum(1, np.ceil((ends - starts) / step - 1e-9)).astype(int)
-        if (parts == 1).all():
+        if (ends - starts).max() <= step * (1 + 1e-9):  # one part each (no gap beyond a step)
             return ends, flags
+        parts = np.maximum(1, np.ceil((ends - starts) / step - 1e-9)).astype(int)
         owner = np.repeat(np.arange(len(ends)), parts)
         j = np.arange(len(owner)) - np.repeat(np.cumsum(parts) - parts, parts) + 1  # 1..parts within each gap
         points = starts[owner] + (ends - starts)[owner] * j / parts[owner]
@@ -508,6 +601,8 @@ class HybridSimulator:
         log, machine = run.log, self.machine
         pos = 0.0
         Z = self.machine.z(0.0, X, U)
+        offsets = machine.offsets(log)  # (the disarmed guards change only from one segment to the next)
+        runs = _gap_runs(points)
         i = 0
         while i < len(points):
             h = points[i] - pos
@@ -515,29 +610,60 @@ class HybridSimulator:
                 run.store(X[:, None], U, np.array([pos]), np.flatnonzero(is_row[i:i + 1]))
                 i += 1
                 continue
-            xs, zs = self._stretch(run, self._equal_steps(points, i, pos, h), X, Z, U, pos, h)
-            n = xs.shape[1]
-            taus = pos + h * np.arange(1, n + 1)
-            taus[-1] = points[i + n - 1]
-            j, right = self._first_crossed(run, (pos, X, Z), U, taus, xs, zs, self.machine.offsets(log))
-            run.store(xs, U, taus, np.flatnonzero(is_row[i:i + j]))
-            if j == n:
-                X, Z, pos = xs[:, -1], zs[:, -1], points[i + n - 1]
-                i += n
-                continue
-            # a guard crossed between point j - 1 (or pos) and ``right`` (point j, or a dip before it):
-            # locate it, settle, restart there
-            left = (pos, X, Z) if j == 0 else (taus[j - 1], xs[:, j - 1], zs[:, j - 1])
-            pos, X = self._locate(run, left, *right, U)
-            i += j
-            run.stats["crossings"] += 1
-            self._bound_work(run, log.t_segment + pos)
-            X, U = machine.settle(log, pos, X, U)
-            if log.stop is not None:
-                self._store_stop(run, U)
-                return X
-            Z = self.machine.z(pos, X, U)
+            # the stretch's states with the start as column 0, and its times
+            P, Q = self._stretch(run, self._equal_steps(runs, i, h), X, Z, U, pos, h)
+            n = P.shape[1] - 1
+            ts = pos + h * np.arange(n + 1)
+            ts[0], ts[-1] = pos, points[i + n - 1]
+            while True:  # the stretch, then what is left of it after a transition that keeps the equations
+                j, right, g_left = self._first_crossed(run, U, ts, P, Q, offsets)
+                rows = is_row[i:i + j]
+                run.store(P[:, 1:], U, ts[1:], slice(0, j) if rows.all() else np.flatnonzero(rows))
+                if j == n:
+                    X, Z, pos = P[:, -1], Q[:, -1], points[i + n - 1]
+                    i += n
+                    break
+                # a guard crossed between point j - 1 (or pos) and ``right`` (point j, or a dip before it):
+                # locate it, settle, restart there
+                left = (ts[j], P[:, j], Q[:, j])
+                pos, X_past = self._locate(run, left, g_left, right, U, offsets)
+                i += j
+                run.stats["crossings"] += 1
+                self._bound_work(run, log.t_segment + pos)
+                X, U_after = machine.settle(log, pos, X_past, U)
+                if log.stop is not None:
+                    self._store_stop(run, U_after)
+                    return X
+                Z = self.machine.z(pos, X, U_after)
+                if U_after is U and pos < ts[j + 1] - 1e-13 * max(1.0, abs(pos)) \
+                        and self._same_equations(X_past, X):
+                    # only the armed guards changed (the band entered or left): the stretch's points past the
+                    # crossing were integrated with the equations of the new mode, so IDAS need not restart;
+                    # they are looked at again with the new mode's guards
+                    ts = np.concatenate([[pos], ts[j + 1:]])
+                    P, Q = np.column_stack([X, P[:, j + 1:]]), np.column_stack([Z, Q[:, j + 1:]])
+                    P[machine.i_mode] = X[machine.i_mode]
+                    n -= j
+                    run.stats["kept_stretches"] += 1
+                    continue
+                U = U_after
+                break
         return X
+
+    def _same_equations(self, before: np.ndarray, after: np.ndarray) -> bool:
+        """Whether a transition from state ``before`` to ``after`` leaves the plant's DAE as it was.
+
+        The DAE reads the tire mode only as traction or not and as the side of
+        the slip (tiremodel.plants): entering or leaving the band changes the
+        armed guards, not the equations. Every other state must be unchanged.
+        """
+        im = self.machine.i_mode
+        a, b = float(before[im]), float(after[im])
+        if (abs(a) < 0.5) != (abs(b) < 0.5) or (a > 0) != (b > 0):
+            return False
+        changed = before != after
+        changed[im] = False
+        return not changed.any()
 
     def _bound_work(self, run: _Run, t_abs: float) -> None:
         """Refuse a run whose crossings pile up: Zeno chatter, or more than ``max_events`` in all."""
@@ -553,50 +679,56 @@ class HybridSimulator:
             raise SolverError(f"t = {t_abs:.6g} s: more than {self.options.max_events} guard crossings in one "
                               f"run; the inputs make the tire chatter", t_abs, "too many events")
 
-    def _first_crossed(self, run: _Run, start: tuple[float, np.ndarray, np.ndarray], U: np.ndarray,
-                       taus: np.ndarray, xs: np.ndarray, zs: np.ndarray,
-                       offsets: np.ndarray) -> tuple[int, tuple[float, np.ndarray, np.ndarray]]:
+    def _first_crossed(self, run: _Run, U: np.ndarray, ts: np.ndarray, P: np.ndarray, Q: np.ndarray,
+                       offsets: np.ndarray) -> tuple[int, tuple[float, np.ndarray, np.ndarray, float], float]:
         """The first point of a stretch where a guard has crossed, and the crossed state to locate it from.
 
-        Returns ``(j, (t, X, Z))``: point j is the first at or before which a
-        guard crossed, and (t, X, Z) a state past the crossing (point j itself,
-        or the bottom of a dip between points j - 1 and j). ``j = len(taus)``
-        when nothing crossed. A dip is a guard that goes below zero and back
-        between two points: it shows on the cubic Hermite interpolant of the
-        smallest guard through its values and rates at the points, and is
-        confirmed by integrating to the interpolant's lowest point.
+        ``ts``, ``P`` and ``Q`` are the times, X and Z of the stretch's start
+        (column 0) and of its points. Returns ``(j, (t, X, Z, g), g_j)``: point
+        j (counted from 0 after the start: column j + 1) is the first at or
+        before which a guard crossed, (t, X, Z) a state past the crossing (point
+        j itself, or the bottom of a dip between points j - 1 and j) and g the
+        smallest guard there, g_j the smallest guard at the point before (column
+        j); ``j = len(ts) - 1`` when nothing crossed. A dip is a guard that goes
+        below zero and back between two points: it shows on the cubic Hermite
+        interpolant of the smallest guard through its values and rates at the
+        points, and is confirmed by integrating to the interpolant's lowest
+        point.
         """
-        n, tol = len(taus), self.options.guard_tol
-        t0, X0, Z0 = start
-        ts = np.empty(n + 1)
-        ts[0], ts[1:] = t0, taus
-        points = np.empty((self.nx, n + 1), order="F")
-        points[:, 0], points[:, 1:] = X0, xs
-        g, rate = self._guards_at(X0, U, ts, points, offsets)
-        crossed = np.flatnonzero(g[1:] < -tol)
-        j_cross = int(crossed[0]) if crossed.size else n
+        n, tol = len(ts) - 1, self.options.guard_tol
+        X0 = P[:, 0]
+        g, rate = self._guards_at(X0, U, ts, P, offsets)
+        if n == 1:  # one step (the part of a step to the next row, mostly): the same tests on two numbers
+            g0, g1 = float(g[0]), float(g[1])
+            if g1 < -tol:
+                return 0, (float(ts[1]), P[:, 1], Q[:, 1], g1), g0
+            if _dip_bound(g0, g1, ts[1] - ts[0], float(rate[0]), float(rate[1])) >= -tol:
+                return 1, (float(ts[1]), P[:, 1], Q[:, 1], g1), g0
+        crossed = g[1:] < -tol
+        j_cross = int(crossed.argmax()) if crossed.any() else n
         # the interpolant on the intervals up to the first crossing, at a few interior points; only where it can
-        # dip at all: on [0, 1] it stays above min(g_a, g_b) - 4/27 * (|m_a| + |m_b|) (m = h * rate)
+        # dip at all (_dip_bound)
         h = np.diff(ts[: j_cross + 1])
-        m = np.abs(rate[: j_cross + 1])
-        low = np.minimum(g[:j_cross], g[1: j_cross + 1]) - (4 / 27) * h * (m[:-1] + m[1:])
-        k = np.flatnonzero(low < -tol)
-        if k.size:
-            s = _DIP_POINTS
+        if j_cross and _dip_bound(g[: j_cross + 1].min(), np.inf, 2 * h.max(), np.abs(rate[: j_cross + 1]).max(),
+                                  0.0) >= -tol:  # (the bound of every interval at once: no interval can dip)
+            dips = np.zeros(0, dtype=bool)
+        else:
+            dips = _dip_bound(g[:j_cross], g[1: j_cross + 1], h, rate[:j_cross], rate[1: j_cross + 1]) < -tol
+        if dips.any():
+            k = np.flatnonzero(dips)
+            s, (b00, b10, b01, b11) = _DIP_POINTS, _DIP_BASIS
             hk = h[k]
-            cubic = ((2 * s**3 - 3 * s**2 + 1) * g[k] + (s**3 - 2 * s**2 + s) * hk * rate[k]
-                     + (-2 * s**3 + 3 * s**2) * g[k + 1] + (s**3 - s**2) * hk * rate[k + 1])
+            cubic = b00 * g[k] + b10 * (hk * rate[k]) + b01 * g[k + 1] + b11 * (hk * rate[k + 1])
             for i in np.flatnonzero((cubic < -tol).any(axis=0)):
                 c = int(k[i])
                 t_dip = ts[c] + h[c] * s[int(np.argmin(cubic[:, i])), 0]
-                Xl, Zl = (X0, Z0) if c == 0 else (xs[:, c - 1], zs[:, c - 1])
-                xd, zd = self._call(run, 1, Xl, Zl, U, ts[c], t_dip - ts[c], location=True)
-                if self._guards_at(X0, U, np.array([t_dip]), xd, offsets)[0][0] < -tol:
+                xd, zd = self._call(run, 1, P[:, c], Q[:, c], U, ts[c], t_dip - ts[c], location=True)
+                g_dip = float(self._guards_at(X0, U, np.array([t_dip]), xd, offsets)[0][0])
+                if g_dip < -tol:
                     run.stats["dips"] += 1
-                    return int(c), (float(t_dip), xd[:, 0], zd[:, 0])
-        if j_cross == n:
-            return n, (float(taus[-1]), xs[:, -1], zs[:, -1])
-        return j_cross, (float(taus[j_cross]), xs[:, j_cross], zs[:, j_cross])
+                    return int(c), (float(t_dip), xd[:, 0], zd[:, 0], g_dip), float(g[c])
+        j = min(j_cross + 1, n)
+        return j_cross, (float(ts[j]), P[:, j], Q[:, j], float(g[j])), float(g[j_cross])
 
     def _guards_at(self, X: np.ndarray, U: np.ndarray, ts: np.ndarray, xs: np.ndarray,
                    offsets: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -604,18 +736,27 @@ class HybridSimulator:
 
         """
         g, rate = self._guard_min(X)(len(ts), ts, xs, U, offsets)
-        return g.ravel(), rate.ravel()
+        return g[0], rate[0]
 
-    def _equal_steps(self, points: np.ndarray, i: int, pos: float, h: float) -> int:
-        """How many points from ``i`` on are ``h`` apart (up to ``chunk``): what one IDAS call can take."""
-        limit = min(self.options.chunk, len(points) - i)
-        gaps = np.diff(points[i:i + limit])
-        unequal = np.flatnonzero(np.abs(gaps - h) > 1e-9 * h)
-        return int(unequal[0]) + 1 if unequal.size else limit
+    def _equal_steps(self, runs: tuple[np.ndarray, np.ndarray], i: int, h: float) -> int:
+        """How many points from ``i`` on are ``h`` apart (up to ``chunk``): what one IDAS call can take.
+
+        ``runs`` is :func:`_gap_runs` of the segment's points.
+        """
+        gaps, changes = runs
+        limit = min(self.options.chunk, len(gaps) + 1 - i)
+        if i >= len(gaps) or abs(gaps[i] - h) > 1e-9 * h:
+            return 1
+        k = int(np.searchsorted(changes, i, side="right"))
+        return min(limit, (int(changes[k]) if k < len(changes) else len(gaps)) - i + 1)
 
     def _stretch(self, run: _Run, m: int, X: np.ndarray, Z: np.ndarray, U: np.ndarray, pos: float,
                  h: float) -> tuple[np.ndarray, np.ndarray]:
-        """X and Z at up to ``m`` steps of ``h`` from ``pos``, in one IDAS call (as columns).
+        """X and Z at the start and at up to ``m`` steps of ``h`` from ``pos``, in one IDAS call (as columns).
+
+        The arrays may be views of the integrator's buffers, valid until that
+        integrator is called again (a stretch of the same size and start; a
+        location call never uses a stretch's integrator).
 
         Integrators are built for few sizes (:func:`~tiremodel.kernels.call_size`),
         so the call is made over the next size up and the steps past ``m`` are
@@ -628,18 +769,23 @@ class HybridSimulator:
         if n > m:
             built = len(self._integrators)
             try:
-                out = self.stepper(n)(X, Z, _params(pos, h, U))
+                calc_ic, first = self._starts(h)[0]
+                out = self.stepper(n, calc_ic, 0, first)(X, Z, _params(pos, h, U))
                 run.stats["integrator_calls"] += 1
-                return out[0][:, :m].copy(), out[1][:, :m].copy()
+                return out[0][:, :m + 1], out[1][:, :m + 1]  # (views of the integrator's buffers: no copy)
             except RuntimeError:
                 run.stats["failed_calls"] += 1
             finally:
                 run.stats["integrators_built"] += len(self._integrators) - built
-        return self._call(run, call_size(m), X, Z, U, pos, h)
+        return self._call(run, call_size(m), X, Z, U, pos, h, start=True)
 
-    def _locate(self, run: _Run, left: tuple[float, np.ndarray, np.ndarray], t_right: float, X_right: np.ndarray,
-                Z_right: np.ndarray, U: np.ndarray) -> tuple[float, np.ndarray]:
-        """The first guard crossing in (left, t_right]: its time and the state just past it.
+    def _locate(self, run: _Run, left: tuple[float, np.ndarray, np.ndarray], g_left: float,
+                right: tuple[float, np.ndarray, np.ndarray, float], U: np.ndarray,
+                offsets: np.ndarray) -> tuple[float, np.ndarray]:
+        """The first guard crossing in (left, right]: its time and the state just past it.
+
+        ``left`` is (t, X, Z) and ``right`` (t, X, Z, g); ``g_left`` and ``g``
+        are the smallest armed guard (plus its offset) at the two.
 
         The crossing is first estimated on the cubic Hermite interpolant of the
         states at the two points (their derivatives from the DAE), then
@@ -650,24 +796,29 @@ class HybridSimulator:
         """
         tol = self.options.guard_tol
         ta, Xa, Za = left
-        gmin, offsets = self._guard_min(Xa), self.machine.offsets(run.log)
+        gmin = self._guard_min(Xa)
 
         def f(X: np.ndarray, tau: float) -> float:
             return float(gmin(1, tau, X, U, offsets)[0][0, 0]) + tol  # (the rate, its second output, unused)
 
-        def f_many(Xs: np.ndarray, taus: np.ndarray) -> np.ndarray:
-            return gmin(len(taus), taus, Xs, U, offsets)[0].ravel() + tol
-
-        fa = f(Xa, ta)
+        t_right, X_right, Z_right, g_right = right
+        fa = g_left + tol
         if fa < 0:  # the left point has crossed already (only at a restart on an input jump): it is the event
             return ta, Xa
-        tb, fb, Xb = t_right, f(X_right, t_right), X_right
+        tb, fb, Xb = t_right, g_right + tol, X_right
         width = tb - ta
-        t_est = self._hermite_root(ta, Xa, Za, tb, X_right, Z_right, U, f_many, fa, fb)
+        t_est = self._hermite_root(ta, Xa, Za, tb, X_right, Z_right, U, offsets, fa, fb)
         if t_est is not None:
             # a bracket [t_lo, t_hi] of width delta..2*delta about the estimate, both ends from one IDAS call
             delta = max(self.options.time_tol * max(1.0, abs(run.log.t_segment + tb)), 1e-7 * width)
             t_hi = min(tb, t_est + delta)
+            if self._band_exit in self._armed[self._discrete(Xa)]:
+                # leaving the band changes only the armed guards (the equations stay, so IDAS goes on past it,
+                # _same_equations): the interpolant's state just past its estimate will do, if that is the guard
+                X_hi = self._kernels["hermite_state"](1, (t_hi - ta) / width, ta, width, Xa, Za, X_right, Z_right,
+                                                      U)[0][:, 0]
+                if self.machine.crossed(t_hi, X_hi, U, run.log) == [self._band_exit]:
+                    return t_hi, X_hi
             narrow = max(1, math.ceil(math.log2((t_hi - ta) / (2 * delta))))
             t_lo = t_hi - (t_hi - ta) * 2.0**-narrow
             X_lo, X_hi = self._bracket(run, Xa, Za, U, ta, t_hi, narrow)
@@ -689,7 +840,8 @@ class HybridSimulator:
         """
         built = len(self._integrators)
         try:
-            out = self.stepper(2, False, narrow)(X, Z, _params(ta, tb - ta, U))
+            calc_ic, first = self._starts(tb - ta, location=True)[0]
+            out = self.stepper(2, calc_ic, narrow, first)(X, Z, _params(ta, tb - ta, U))
             run.stats["location_calls"] += 1
             return out[0][:, 0].copy(), out[0][:, 1].copy()
         except RuntimeError:
@@ -701,31 +853,23 @@ class HybridSimulator:
                 self._call(run, 1, X, Z, U, ta, tb - ta, location=True)[0][:, 0])
 
     def _hermite_root(self, ta: float, Xa: np.ndarray, Za: np.ndarray, tb: float, Xb: np.ndarray, Zb: np.ndarray,
-                      U: np.ndarray, f_many: Callable[[np.ndarray, np.ndarray], np.ndarray], fa: float,
-                      fb: float) -> float | None:
+                      U: np.ndarray, offsets: np.ndarray, fa: float, fb: float) -> float | None:
         """Where the smallest guard first crosses on the cubic Hermite interpolant of the states; None if not found.
 
-        ``f_many`` is the guard (crossed below 0) at states and times given as
-        arrays. The first crossing is bracketed by two rounds of 32 points on
-        the interpolant (each one call of the guard), then found by regula
-        falsi (Illinois) in the bracket left.
+        ``fa`` and ``fb`` are the guard (plus ``guard_tol``: crossed below 0) at
+        the two ends. The first crossing is bracketed by rounds of 32 points on
+        the interpolant (each one call of :meth:`_hermite_guard`'s kernel), each
+        round within the bracket the last one left (1/33 of it), and found by
+        linear interpolation in the last (a bracket of 3e-5 of the interval: the
+        interpolation's error is some 1e-9 of it, far inside the bracket the
+        estimate gets on IDAS's solution).
         """
-        h = tb - ta
-        rates = self._kernels["ode"](2, np.array([ta, tb]), np.column_stack([Xa, Xb]), np.column_stack([Za, Zb]), U)[0]
-        ends = np.column_stack([Xa, rates[:, 0] * h, Xb, rates[:, 1] * h])
-        i_mode, i_brake = self.machine.i_mode, self.machine.i_brake
-
-        def states(s: np.ndarray) -> np.ndarray:  # s in [0, 1]; states as columns
-            s2 = s * s
-            s3 = s2 * s
-            X = ends @ np.array([2 * s3 - 3 * s2 + 1, s3 - 2 * s2 + s, 3 * s2 - 2 * s3, s3 - s2])
-            X[i_mode], X[i_brake] = Xa[i_mode], Xa[i_brake]
-            return X
-
+        h, tol = tb - ta, self.options.guard_tol
+        kernel = self._kernels[("hermite", self._armed[self._discrete(Xa)])]
         lo, f_lo, hi, f_hi = 0.0, fa, 1.0, fb
-        for _ in range(2):
+        for _ in range(_ROOT_ROUNDS):
             s = lo + (hi - lo) * _ROOT_GRID
-            g = f_many(states(s), ta + s * h)
+            g = kernel(len(s), s, ta, h, Xa, Za, Xb, Zb, U, offsets)[0][0] + tol
             below = np.flatnonzero(g < 0)
             if below.size:
                 k = int(below[0])
@@ -734,12 +878,9 @@ class HybridSimulator:
                     lo, f_lo = float(s[k - 1]), float(g[k - 1])
             else:
                 lo, f_lo = float(s[-1]), float(g[-1])
-
-        def at(s: float) -> tuple[float, None]:
-            return float(f_many(states(np.array([s])), np.array([ta + s * h]))[0]), None
-
-        s_root, _, converged = illinois(at, lo, f_lo, hi, f_hi, None, 0.1 * self.options.time_tol / h, clamp=1e-3)
-        return ta + s_root * h if converged else None
+        if not (f_lo >= 0 > f_hi):
+            return None
+        return ta + (lo + (hi - lo) * f_lo / (f_lo - f_hi)) * h
 
     def _illinois(self, run: _Run, left: tuple[float, np.ndarray, np.ndarray], a: tuple[float, float],
                   b: tuple[float, float, np.ndarray], U: np.ndarray,
@@ -756,23 +897,26 @@ class HybridSimulator:
         return tb, Xb
 
     def _call(self, run: _Run, n: int, X: np.ndarray, Z: np.ndarray, U: np.ndarray, pos: float, h: float,
-              location: bool = False, depth: int = 0) -> tuple[np.ndarray, np.ndarray]:
+              location: bool = False, depth: int = 0, start: bool = False) -> tuple[np.ndarray, np.ndarray]:
         """One IDAS call over ``n`` steps of length ``h`` from segment time ``pos``: X and Z after each.
 
-        Each attempt is made without IDACalcIC and, when that fails, with it
-        (IDACalcIC's line search fails where a road's friction rises over a
-        millimetre, and prints that it did). A failed call of several steps is redone
+        ``start``: the start as column 0 too.
+
+        The attempts start IDAS as :meth:`_starts` orders them (a stretch from
+        consistent derivatives, then from zero ones; a location call the other
+        way round). A failed call of several steps is redone
         step by step, and a failed single step in halves, at most
         ``MAX_RETRY_DEPTH`` deep; every failed
         attempt is counted in the run's statistics, and the last is reported.
         """
         built = len(self._integrators)
         try:
-            for calc_ic in (False, True):
+            for calc_ic, first in self._starts(h, location):
                 try:
-                    out = self.stepper(n, calc_ic)(X, Z, _params(pos, h, U))
+                    out = self.stepper(n, calc_ic, 0, first)(X, Z, _params(pos, h, U))
                     run.stats["location_calls" if location else "integrator_calls"] += 1
-                    return out[0].copy(), out[1].copy()
+                    cols = slice(0 if start else 1, None)
+                    return out[0][:, cols].copy(), out[1][:, cols].copy()
                 except RuntimeError as exc:
                     run.stats["failed_calls"] += 1
                     error = exc
@@ -784,13 +928,15 @@ class HybridSimulator:
             msg = lines[-1] if lines else "IDAS failed"
             raise SolverError(f"t = {t_fail:.6g} s: IDAS failed: {msg}", t_fail, msg) from None
         parts, length = (n, h) if n > 1 else (2, h / 2)
-        xs, zs = np.zeros((self.nx, parts)), np.zeros((2, parts))
-        for j in range(parts):
+        xs, zs = np.zeros((self.nx, parts + 1)), np.zeros((2, parts + 1))
+        xs[:, 0], zs[:, 0] = X, Z
+        for j in range(1, parts + 1):
             xj, zj = self._call(run, 1, X, Z, U, pos, length, location, depth + 1)
             X, Z = xj[:, 0], zj[:, 0]
             xs[:, j], zs[:, j] = X, Z
             pos += length
-        return (xs, zs) if n > 1 else (xs[:, -1:], zs[:, -1:])
+        keep: slice | list[int] = slice(0 if start else 1, None) if n > 1 else ([0, -1] if start else [-1])
+        return xs[:, keep], zs[:, keep]
 
     def _store_stop(self, run: _Run, U: np.ndarray) -> None:
         """The last row at the instant the run ended (the stop, or the error stop)."""
@@ -825,26 +971,27 @@ class HybridSimulator:
         n = run.row
         names = self.model.state_names
         Xo, Uo, To = run.Xo[:, :n], run.Uo[:, :n], run.To[:n]
-        sig: dict[str, np.ndarray] = {"t": np.asarray(run.grid[:n], dtype=float)}
-        table = self._kernels["outputs"](n, To, Xo, Uo)[0] if n else np.zeros((len(self._output_names), 0))
-        vals = dict(zip(self._output_names, table))
+        sig: dict[str, np.ndarray] = {"t": np.array(run.grid[:n], dtype=float)}
+        table = self._kernels["outputs"](n, To, Xo, Uo) if n else [np.zeros((1, 0))] * len(self._output_names)
+        vals = {name: row[0] for name, row in zip(self._output_names, table)}
         stored = vals.pop("E_stored")
         sig.update(vals)
-        for name in names:
+        states = np.array(Xo, order="C")  # one copy: each state a contiguous row
+        for name, row in zip(names, states):
             if name not in ("tire_mode", "brake"):
-                sig[name] = Xo[names.index(name)].copy()
-        codes = np.rint(Xo[names.index("tire_mode")]).astype(int)
-        if n and not np.isin(codes, [int(m) for m in TireMode]).all():  # pragma: no cover - a broken invariant
+                sig[name] = row
+        codes = np.rint(states[names.index("tire_mode")]).astype(int)
+        if n and not (_MODE_CODES[0] <= codes.min() and codes.max() <= _MODE_CODES[-1]):  # pragma: no cover
             raise SolverError(f"internal tire mode codes {sorted(set(codes.tolist()))} are not TireMode codes")
         sig["mode"] = np.sign(codes)
-        sig["brake"] = np.rint(Xo[names.index("brake")]).astype(int)
+        sig["brake"] = np.rint(states[names.index("brake")]).astype(int)
         sig["E_stored"] = stored
         if "V_x" not in names:
             sig["V_x"], sig["Omega"] = vals["V_x"], vals["Omega"]
         columns = list(RESULT_COLUMNS) + [c for c in ("u", "Omega_t") if c in names] + list(EXTRA_COLUMNS)
         if "Omega_t" not in names:
             sig.pop("Omega_t", None)
-        diagnostics = {"corrected_rows": int(np.sum(vals.get("corrected", np.zeros(0)) > 0.5))}
+        diagnostics = {"corrected_rows": int(np.count_nonzero(vals["corrected"] > 0.5)) if "corrected" in vals else 0}
         stats: dict[str, Any] = dict(run.stats)
         stats["events"] = len(run.log.events)
         stats["wall_time_s"] = time.perf_counter() - run.wall
@@ -895,6 +1042,22 @@ def illinois(evaluate: Callable[[float], tuple[float, Any]], a: float, fa: float
     return b, payload, b - a <= width
 
 
+def _dip_bound(g_a: Any, g_b: Any, h: Any, rate_a: Any, rate_b: Any) -> Any:
+    """A lower bound of the cubic Hermite through (g_a, rate_a) and (g_b, rate_b) over an interval of h [s].
+
+    On [0, 1] the cubic stays above min(g_a, g_b) - 4/27 * (|m_a| + |m_b|), m = h * rate (its Hermite basis
+    functions for the slopes reach 4/27 at most): where this bound is not below zero, the interpolant cannot dip.
+    Numbers or arrays (intervals elementwise).
+    """
+    return np.minimum(g_a, g_b) - (4 / 27) * h * (np.abs(rate_a) + np.abs(rate_b))
+
+
+def _gap_runs(points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The gaps between consecutive points, and the indices k where gap k differs from gap k - 1 (1e-9 relative)."""
+    gaps = np.diff(points)
+    return gaps, np.flatnonzero(np.abs(gaps[1:] - gaps[:-1]) > 1e-9 * gaps[:-1]) + 1
+
+
 def _params(pos: float, h: float, U: np.ndarray) -> np.ndarray:
     """The integrators' parameter vector: segment time at the call's start [s], step [s], the inputs' piece."""
     p = np.empty(2 + len(U))
@@ -902,11 +1065,21 @@ def _params(pos: float, h: float, U: np.ndarray) -> np.ndarray:
     return p
 
 
+_MODE_CODES = sorted(int(m) for m in TireMode)
+assert _MODE_CODES == list(range(_MODE_CODES[0], _MODE_CODES[-1] + 1))  # an interval: a code is valid if inside it
+
 _ROOT_GRID = np.linspace(0.0, 1.0, 34)[1:-1]
 """Where a round of the crossing's estimate looks at the interpolant (fractions of the bracket)."""
 
+_ROOT_ROUNDS = 3
+"""Rounds of the crossing's estimate on the interpolant (each narrows the bracket 33 times)."""
+
 _DIP_POINTS = np.linspace(0.0, 1.0, 10)[1:-1, None]
 """Where the interpolant of the smallest guard is looked at between two detection points (fractions)."""
+
+_DIP_BASIS = (2 * _DIP_POINTS**3 - 3 * _DIP_POINTS**2 + 1, _DIP_POINTS**3 - 2 * _DIP_POINTS**2 + _DIP_POINTS,
+              3 * _DIP_POINTS**2 - 2 * _DIP_POINTS**3, _DIP_POINTS**3 - _DIP_POINTS**2)
+"""The cubic Hermite basis at those points: the weights of g_a, h*rate_a, g_b and h*rate_b."""
 
 
 def _round_significant(values: np.ndarray, digits: int = 12) -> np.ndarray:

@@ -191,6 +191,13 @@ class CompiledKernel(Kernel):
         self._out_stride = (ctypes.c_long * f.n_out())(*self.numel_out)
         self._c = np.array(constants if len(constants) else [0.0], dtype=float)
         self._in[n_in - 1] = self._c.ctypes.data
+        # the pointer arrays of an in-place call (the arguments' own addresses written in at each call)
+        self._ip_in = (ctypes.c_void_p * n_in)()
+        self._ip_in[n_in - 1] = self._c.ctypes.data
+        self._ip_stride = (ctypes.c_long * n_in)()
+        self._ip_out = (ctypes.c_void_p * f.n_out())()
+        self._ip_ptrs = [ctypes.c_void_p(ctypes.addressof(a)) for a in (self._ip_in, self._ip_stride, self._ip_out,
+                                                                        self._out_stride)]
         self._cap = 0
         self._bufs_in: list[np.ndarray] = []
         self._bufs_out: list[np.ndarray] = []
@@ -204,38 +211,50 @@ class CompiledKernel(Kernel):
             self._in[i] = b.ctypes.data
         for j, b in enumerate(self._bufs_out):
             self._out[j] = b.ctypes.data
+        # the pointer arrays as c_void_p once: ctypes converts these at a call without looking at the arrays
+        self._ptrs = [ctypes.c_void_p(ctypes.addressof(a)) for a in (self._in, self._in_stride, self._out,
+                                                                     self._out_stride)]
 
     def __call__(self, n: int, *args: ArrayLike) -> list[np.ndarray]:
         if n >= _IN_PLACE:
             return self._in_place(n, args)
         if n > self._cap:
             self._grow(max(n, 2 * self._cap))
-        strides = self._in_stride
+        strides, bufs, numels = self._in_stride, self._bufs_in, self.numel_in
         for i, a in enumerate(args):
-            numel = self.numel_in[i]
-            flat = (a if type(a) is np.ndarray else np.asarray(a, dtype=float)).ravel(order="F")
-            k = flat.size
+            numel = numels[i]
+            if type(a) is float and numel == 1:  # a scalar shared by the points
+                bufs[i][0] = a
+                strides[i] = 0
+                continue
+            a = a if type(a) is np.ndarray else np.asarray(a, dtype=float)
+            k = a.size
             if k == numel:
                 strides[i] = 0
             elif k == numel * n:
                 strides[i] = numel
             else:
-                _per_point(flat, numel, n, self.function.name(), i)  # raises
-            self._bufs_in[i][:k] = flat
-        if self._fn(n, self._in, strides, self._out, self._out_stride):
+                _per_point(a, numel, n, self.function.name(), i)  # raises
+            bufs[i][:k] = a.ravel(order="F") if a.ndim > 1 else a
+        if self._fn(n, *self._ptrs):
             raise RuntimeError(f"{self.function.name()} failed")
-        return [b[: numel * n].reshape(numel, n, order="F").copy() for b, numel in zip(self._bufs_out, self.numel_out)]
+        return [b[: numel * n].copy().reshape(numel, n, order="F") for b, numel in zip(self._bufs_out, self.numel_out)]
 
     def _in_place(self, n: int, args: tuple[ArrayLike, ...]) -> list[np.ndarray]:
         """A call of many points: the library reads the arguments and writes the results where they are."""
         name = self.function.name()
-        flats = [np.asfortranarray(a, dtype=float).ravel(order="F") for a in args]
+        ptrs, strides = self._ip_in, self._ip_stride
+        flats = []
+        for i, (a, numel) in enumerate(zip(args, self.numel_in)):
+            f = a if type(a) is np.ndarray and a.flags.f_contiguous and a.dtype == np.float64 else \
+                np.asfortranarray(a, dtype=float)
+            strides[i] = numel if _per_point(f, numel, n, name, i) else 0
+            ptrs[i] = f.ctypes.data
+            flats.append(f)  # (alive until the call returns)
         outs = [np.empty((numel, n), order="F") for numel in self.numel_out]
-        in_ptr = (ctypes.c_void_p * (len(flats) + 1))(*[f.ctypes.data for f in flats], self._c.ctypes.data)
-        out_ptr = (ctypes.c_void_p * len(outs))(*[o.ctypes.data for o in outs])
-        strides = (ctypes.c_long * (len(flats) + 1))(
-            *[numel if _per_point(f, numel, n, name, i) else 0 for i, (f, numel) in enumerate(zip(flats, self.numel_in))])
-        if self._fn(n, in_ptr, strides, out_ptr, self._out_stride):
+        for j, o in enumerate(outs):
+            self._ip_out[j] = o.ctypes.data
+        if self._fn(n, *self._ip_ptrs):
             raise RuntimeError(f"{name} failed")
         return outs
 
