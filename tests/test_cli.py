@@ -721,3 +721,12 @@ def test_top_level_debug_flag_shows_the_traceback(tmp_path, capsys):
     path = write(tmp_path, "bad.toml", scenario(tire={"tire_radius": "0.3 psi"}))
     assert main(["--debug", "simulate", str(path), "--out", str(tmp_path / "r.csv")]) == 2
     assert "Traceback" in capsys.readouterr().err
+
+
+def test_a_run_prints_no_solver_chatter(tmp_path, capsys):
+    # onto ice: the road's friction falls over a millimetre, where a stretch's start from consistent derivatives
+    # (IDACalcIC) fails and is retried from zero ones; CasADi prints the failure through sys.stderr
+    src = Path(__file__).resolve().parents[1] / "scenarios" / "traction" / "onto_ice_mpc_high.toml"
+    assert main(["simulate", str(src), "--out", str(tmp_path / "r.csv")]) == 0
+    err = capsys.readouterr().err
+    assert "linesearch" not in err and "IDA" not in err, err

@@ -46,7 +46,9 @@ failing). The zero-crossing indicators are the same; the engine locates them.
 
 from __future__ import annotations
 
+import io
 import math
+import sys
 import time
 from collections import deque
 from collections.abc import Callable, Mapping
@@ -198,6 +200,33 @@ class _Run:
             self.row += k
 
 
+class _QuietFailure:
+    """A call whose failure's message, which CasADi prints through ``sys.stderr``, is dropped with the failure.
+
+    A stretch is first integrated from consistent derivatives; where IDACalcIC's
+    line search fails (a road's friction rising over a millimetre) the stretch is
+    retried from zero derivatives (:meth:`HybridSimulator._starts`), so the
+    message ("The linesearch algorithm failed with too small a step.") is not
+    the user's. A call that succeeds passes on whatever was written.
+    """
+
+    def __init__(self, call: Callable[..., list[np.ndarray]]) -> None:
+        self.call = call
+
+    def __call__(self, *args: Any) -> list[np.ndarray]:
+        saved, sys.stderr = sys.stderr, io.StringIO()
+        try:
+            out = self.call(*args)
+        except RuntimeError:
+            sys.stderr = saved
+            raise
+        text = sys.stderr.getvalue()
+        sys.stderr = saved
+        if text:
+            saved.write(text)
+        return out
+
+
 class HybridSimulator:
     """Simulates a plant's hybrid DAE with IDAS, switched by the mode table's guards.
 
@@ -331,7 +360,8 @@ class HybridSimulator:
         key = ("idas", n, calc_ic, narrow, first_step if calc_ic else 0)
         f = self._buffered.get(key)
         if f is None:
-            f = self._buffered[key] = BufferedFunction(self.integrator(n, calc_ic, narrow, first_step))
+            f = BufferedFunction(self.integrator(n, calc_ic, narrow, first_step))
+            f = self._buffered[key] = _QuietFailure(f) if calc_ic else f
         return f
 
     @staticmethod
