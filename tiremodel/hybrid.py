@@ -272,7 +272,7 @@ class HybridSimulator:
         ode, alg = model.dae(P[0] + P[1] * tau, Xs, Zs, Us)
         self._dae = {"t": tau, "x": Xs, "z": Zs, "p": ca.vertcat(P, Us), "ode": P[1] * ode, "alg": alg}
         self._channel = {ch: k for k, ch in enumerate(model.channels)}
-        self._buffered: dict[tuple[Any, ...], BufferedFunction] = {}
+        self._buffered: dict[tuple[Any, ...], Callable[..., list[np.ndarray]]] = {}
         self._last_grid: tuple[tuple[float, float] | None, np.ndarray] = (None, np.zeros(0))
         # the functions evaluated at many points (or often): compiled together into one library shared by every
         # plant of this structure when there is a C compiler (tiremodel.kernels), else on CasADi's VM
@@ -360,8 +360,8 @@ class HybridSimulator:
         key = ("idas", n, calc_ic, narrow, first_step if calc_ic else 0)
         f = self._buffered.get(key)
         if f is None:
-            f = BufferedFunction(self.integrator(n, calc_ic, narrow, first_step))
-            f = self._buffered[key] = _QuietFailure(f) if calc_ic else f
+            call = BufferedFunction(self.integrator(n, calc_ic, narrow, first_step))
+            f = self._buffered[key] = _QuietFailure(call) if calc_ic else call
         return f
 
     @staticmethod
