@@ -54,10 +54,9 @@ the rows' ``s/lam`` (``d_e`` for an equality). The regularisations ``d_p``
 and ``d_e`` change the step, not the point it converges to: each iteration
 recomputes the residuals exactly.
 
-Mehrotra's method has no globalisation and can cycle; an iteration that
-multiplies the residual by more than 5 is undone and the step from the
-iterate before it halved, and a solve that still does not converge within
-its budget says so.
+Mehrotra's method has no globalisation and can cycle: a solve that does not
+converge within its budget says so (about 2 random QPs in 1000; none of the
+MPC's QPs on the shipped scenarios).
 """
 
 from __future__ import annotations
@@ -151,11 +150,6 @@ class _Layout:
 
     @property
     def n_state(self) -> int:
-        # the iterate, the one before it, the latter's residual, the damping of the next step and of the last
-        return 2 * self.n_iterate + 3
-
-    @property
-    def n_iterate(self) -> int:
         return self.n + len(ROW) * self.rows
 
     @property
@@ -284,7 +278,7 @@ class InteriorPointQP:
         xs = x0 / d
         z = ca.vertcat(ca.mtimes(As, xs), xs)
         R = self._rows["start"](Q, z.T)
-        state = ca.vertcat(xs, ca.vec(R), xs, ca.vec(R), ca.inf, 1.0, 1.0)
+        state = ca.vertcat(xs, ca.vec(R))
         data = ca.vertcat(ca.vec(Hs.nz[:]), c * d * g, ca.vec(As.nz[:]), ca.vec(Q), ca.sum2(misfit), d, e, c)
         self.setup = ca.Function(f"{name}_setup", [h_nz, g, a_nz, lba, uba, lbx, ubx, x0], [state, data],
                                  ["h", "g", "a", "lba", "uba", "lbx", "ubx", "x0"], ["state", "data"])
@@ -333,8 +327,7 @@ class InteriorPointQP:
         mu = ca.sum2(comp) / n_ineq
         residual = ca.fmax(ca.fmax(ca.mmax(ca.fabs(r_d)), ca.mmax(worst)), mu)
         # a row of a kind it cannot be, or an iterate gone non-finite (an infeasible problem diverges): no answer
-        k = lay.n_iterate
-        finite = ca.fabs(ca.sum1(state[:k]) + mu) < ca.inf
+        finite = ca.fabs(ca.sum1(state) + mu) < ca.inf
         residual = ca.if_else(ca.logic_and(P["misfit"] == 0, finite), residual, ca.inf)
         # the Newton matrix, factorised once for the predictor and the corrector (:meth:`_newton_functions`)
         d_e = opt.equality_regularisation
@@ -367,21 +360,13 @@ class InteriorPointQP:
                          + hu * (su + a_p * dR[1, :]) * (lu + a_d * dR[3, :])) / n_ineq
         target = ca.fmin(1.0, (mu_aff / ca.fmax(mu, 1e-300)) ** 3) * mu
         dx, dR, a_p, a_d = direction(target - sl * ll - dR[0, :] * dR[2, :], target - su * lu - dR[1, :] * dR[3, :])
-        # the primal and the dual step each as long as it may go; but in a QP the stationarity couples x and
-        # the multipliers (H x + A' nu), and separate lengths can cycle (found by tests/test_ipm.py): after an
-        # iteration that did not lower the residual, both take the shorter length
-        # an iteration that multiplies the residual by more than 5 is undone: the next step goes from the iterate
-        # before, half as long as the undone one (Mehrotra's method has no globalisation and can cycle: found on
-        # random QPs by tests/test_ipm.py and on one QP of onto_ice_mpc_high_noise, 0.1 <-> 0.01 for 50
-        # iterations); the damping then doubles back to 1 step by step
-        previous, worse, damping, last = state[k:2 * k], state[2 * k], state[2 * k + 1], state[2 * k + 2]
-        undo = residual > 5.0 * worse
-        a_p = opt.step_fraction * damping * a_p
-        a_d = opt.step_fraction * damping * a_d
+        # the primal and the dual step each as long as it may go (one length for both, or that length after a
+        # rise of the residual, made one QP of onto_ice_mpc_high_noise cycle between 0.1 and 0.01 for 50
+        # iterations; undoing an iteration that raised the residual tenfold, tried, costs a third more work
+        # an iteration for one random QP in a thousand fewer left unconverged)
+        a_p, a_d = opt.step_fraction * a_p, opt.step_fraction * a_d
         steps = ca.vertcat(a_p, a_p, a_d, a_d, a_d)
-        stepped = ca.vertcat(x + a_p * dx, ca.vec(R + ca.repmat(steps, 1, rows) * dR), state[:k], residual,
-                             ca.fmin(1.0, 2.0 * damping), damping)
-        new = ca.if_else(undo, ca.vertcat(previous, previous, worse, 0.5 * last, 0.5 * last), stepped)
+        new = ca.vertcat(x + a_p * dx, ca.vec(R + ca.repmat(steps, 1, rows) * dR))
         self.iteration = ca.Function(f"{name}_iteration", [state, data], [new, residual],
                                      ["state", "data"], ["next", "residual"])
 

@@ -122,9 +122,9 @@ def test_an_answer_said_to_be_converged_meets_the_kkt_conditions(qp):
 
 
 def test_random_convex_qps_converge():
-    # Mehrotra's method can cycle; an iteration that multiplies the residual by 5 is undone and the step
-    # halved, and what still does not converge says so (not converged: the controller applies its fallback).
-    # Measured: 1 of 2000 further seeded QPs; none of the MPC's QPs of the shipped scenarios
+    # Mehrotra's method without a globalisation can cycle: what does not converge says so (not converged: the
+    # controller applies its fallback). Measured: 4 of 2000 further seeded QPs; none of the MPC's QPs of the
+    # shipped scenarios
     results = [solve(*qp_from_seed(seed)) for seed in range(200)]
     converged = sum(r["success"] for r in results)
     assert converged >= 0.97 * len(results), converged
