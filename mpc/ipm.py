@@ -5,7 +5,7 @@ time, so what matters is its slowest sample. An active-set solver (qrqp)
 needs one iteration from a good warm start, but 20 to 40 from a cold one
 when the active set has moved (a brake applied, the road changed, sensor
 noise), at about 30 us each. An interior-point method takes about the same
-number of iterations whatever the active set: 6 to 19 on every QP the
+number of iterations whatever the active set: 6 to 15 on every QP the
 shipped noisy scenarios' controllers solve, about 13 us each in C.
 
 The solver is three CasADi functions of plain vectors, so one loop drives
