@@ -206,12 +206,12 @@ class InteriorPointQP:
                 runs[-1] = (key, runs[-1][1], i + 1)
             else:
                 runs.append((key, i, i + 1))
-        pieces = {key: _row_functions(name, opt, key) for key in {key for key, _, _ in runs} if any(key)}
+        pieces = {key: _row_functions(key, name) for key in {key for key, _, _ in runs} if any(key)}
         self._groups: list[tuple[dict[str, ca.Function] | None, int, int]] = [
             (({k: f.map(stop - start) for k, f in pieces[key].items()} if any(key) else None), start, stop)
             for key, start, stop in runs]
-        self._row_pieces = _row_functions(name, opt, (True, True, True))
-        self._rows = {k: f.map(lay.rows) for k, f in self._row_pieces.items()}
+        self._row_pieces = _row_functions((True, True, True), name)  # (the parts' output sizes)
+        self._rows = {k: f.map(lay.rows) for k, f in _row_setup_functions(name, opt).items()}
         self._newton = self._newton_functions(name)
         self._build_setup(name)
         self._build_iteration(name)
@@ -305,23 +305,17 @@ class InteriorPointQP:
         n, m, rows = lay.n, lay.m, lay.rows
         i_e, i_c = self._i_e, self._i_c
         # written out in SX: the whole iteration is one C function without temporaries between its steps
-        # (twice as fast as the MX graph of the same steps), compiled at -O1 (mpc.compiled: -O2 takes seconds)
+        # (twice as fast as the MX graph of the same steps), compiled at -Og (mpc.compiled: -O2 takes seconds)
         sym = ca.SX
         state, data = sym.sym("state", lay.n_state), sym.sym("data", lay.n_data)
         P = self._unpack(data)
         H, A, g, Q = P["H"], P["A"], P["g"], P["Q"]
         x, R = state[:n], ca.reshape(state[n:n + len(ROW) * rows], len(ROW), rows)
         eq, hl, hu = Q[2, :], Q[3, :], Q[4, :]
-
-        def rows_of(v: Any) -> Any:  # a column over the rows, as the rows' row (one column a row)
-            return v.T
-
-        def qp_order(v: Any) -> Any:
-            return v.T
-
-        z = rows_of(ca.vertcat(ca.mtimes(A, x), x))
+        # the row functions take one column a row; the QP's products one row of [A x; x] an entry (*_q)
+        z = ca.vertcat(ca.mtimes(A, x), x).T
         nu, r_e, r_l, r_u, D, comp, worst, inv_l, inv_u = self._by_group("residual", R, Q, z)
-        nu_q, r_e_q, D_q, eq_q = qp_order(nu), qp_order(r_e), qp_order(D), qp_order(eq)
+        nu_q, r_e_q, D_q, eq_q = nu.T, r_e.T, D.T, eq.T
         r_d = ca.mtimes(H, x) + g + nu_q[m:] + (ca.mtimes(A.T, nu_q[:m]) if m else 0)
         n_ineq = ca.fmax(1.0, ca.sum2(hl) + ca.sum2(hu))
         mu = ca.sum2(comp) / n_ineq
@@ -338,7 +332,7 @@ class InteriorPointQP:
 
         def direction(c_l: Any, c_u: Any) -> tuple[Any, ...]:
             """The step that aims the complementarity products at ``s*lam + c`` (c = target - s*lam)."""
-            q = qp_order(self._by_group("rhs", R, Q, r_l, r_u, inv_l, inv_u, c_l, c_u)[0])
+            q = self._by_group("rhs", R, Q, r_l, r_u, inv_l, inv_u, c_l, c_u)[0].T
             rhs_x = -r_d - q[m:] - eq_q[m:] * r_e_q[m:] / d_e
             if i_c:
                 rhs_x = rhs_x - ca.mtimes(A_c.T, q[i_c])
@@ -348,8 +342,8 @@ class InteriorPointQP:
             dv = sym.zeros(m)
             if i_e:
                 dv[i_e] = sol[n:]
-            dv = rows_of(ca.vertcat(dv, (dx + r_e_q[m:]) / d_e))
-            dz = rows_of(ca.vertcat(ca.mtimes(A, dx), dx))
+            dv = ca.vertcat(dv, (dx + r_e_q[m:]) / d_e).T
+            dz = ca.vertcat(ca.mtimes(A, dx), dx).T
             dR, ratio_p, ratio_d = self._by_group("step", R, Q, r_l, r_u, inv_l, inv_u, c_l, c_u, dz, dv,
                                                   fill=(0.0, 2.0, 2.0))  # a free row never limits a step
             return dx, dR, ca.fmin(1.0, ca.mmin(ratio_p)), ca.fmin(1.0, ca.mmin(ratio_d))
@@ -410,17 +404,10 @@ class InteriorPointQP:
                 "success": residual <= self.options.tolerance, "residual": residual}
 
 
-def _row_functions(name: str, opt: InteriorPointOptions, can: tuple[bool, bool, bool]) -> dict[str, ca.Function]:
-    """The per-row pieces of the method as SX functions of one row, for rows that can have a lower bound, an
-    upper bound, be an equality as ``can`` says (the terms of the others are constant zeros and vanish)."""
-    r, q = ca.SX.sym("row", len(ROW)), ca.SX.sym("kind", len(ROW_DATA))
-    sl, su, ll, lu, y = (r[i] for i in range(len(ROW)))
-    l0, u0 = q[0], q[1]
-    eq, hl, hu = (q[2] if can[2] else ca.SX(0)), (q[3] if can[0] else ca.SX(0)), (q[4] if can[1] else ca.SX(0))
-    z, r_l, r_u, c_l, c_u, dz, dv = (ca.SX.sym(k) for k in ("z", "r_l", "r_u", "c_l", "c_u", "dz", "dv"))
-    inv_l, inv_u = ca.SX.sym("inv_l"), ca.SX.sym("inv_u")
-    tag = "".join(k for k, c in zip("lue", can) if c)
-    out: dict[str, ca.Function] = {}
+def _row_setup_functions(name: str, opt: InteriorPointOptions) -> dict[str, ca.Function]:
+    """The setup's per-row SX functions: what a row is (``kind``) and where it starts (``start``)."""
+    q, z = ca.SX.sym("kind", len(ROW_DATA)), ca.SX.sym("z")
+    l0, u0, hl, hu = q[0], q[1], q[3], q[4]
     # what a row is, from its bounds and what it can be
     lo, up, may = ca.SX.sym("lo"), ca.SX.sym("up"), ca.SX.sym("can", 3)
     fl, fu = ca.fabs(lo) < ca.inf, ca.fabs(up) < ca.inf
@@ -432,12 +419,27 @@ def _row_functions(name: str, opt: InteriorPointOptions, can: tuple[bool, bool, 
                          ca.logic_or(ca.logic_and(ca.logic_and(fl, ca.logic_not(is_eq)), ca.logic_not(may[0])),
                                      ca.logic_and(ca.logic_and(fu, ca.logic_not(is_eq)), ca.logic_not(may[1]))))
     kind = ca.vertcat(ca.if_else(ca.logic_or(l_, e_), lo, 0.0), ca.if_else(u_, up, 0.0), e_, l_, u_)
-    out["kind"] = ca.Function(f"{name}_row_kind", [lo, up, may], [kind, misfit])
-    # the start: every slack at least start_slack (the problem is equilibrated), every multiplier start_multiplier
-    out["start"] = ca.Function(f"{name}_row_start", [q, z],
-                               [ca.vertcat(ca.if_else(hl, ca.fmax(z - l0, opt.start_slack), 1.0),
-                                           ca.if_else(hu, ca.fmax(u0 - z, opt.start_slack), 1.0),
-                                           opt.start_multiplier, opt.start_multiplier, 0.0)])
+    return {
+        "kind": ca.Function(f"{name}_row_kind", [lo, up, may], [kind, misfit]),
+        # every slack at least start_slack (the problem is equilibrated), every multiplier start_multiplier
+        "start": ca.Function(f"{name}_row_start", [q, z],
+                             [ca.vertcat(ca.if_else(hl, ca.fmax(z - l0, opt.start_slack), 1.0),
+                                         ca.if_else(hu, ca.fmax(u0 - z, opt.start_slack), 1.0),
+                                         opt.start_multiplier, opt.start_multiplier, 0.0)]),
+    }
+
+
+def _row_functions(can: tuple[bool, bool, bool], name: str) -> dict[str, ca.Function]:
+    """The per-row pieces of the method as SX functions of one row, for rows that can have a lower bound, an
+    upper bound, be an equality as ``can`` says (the terms of the others are constant zeros and vanish)."""
+    r, q = ca.SX.sym("row", len(ROW)), ca.SX.sym("kind", len(ROW_DATA))
+    sl, su, ll, lu, y = (r[i] for i in range(len(ROW)))
+    l0, u0 = q[0], q[1]
+    eq, hl, hu = (q[2] if can[2] else ca.SX(0)), (q[3] if can[0] else ca.SX(0)), (q[4] if can[1] else ca.SX(0))
+    z, r_l, r_u, c_l, c_u, dz, dv = (ca.SX.sym(k) for k in ("z", "r_l", "r_u", "c_l", "c_u", "dz", "dv"))
+    inv_l, inv_u = ca.SX.sym("inv_l"), ca.SX.sym("inv_u")
+    tag = "".join(k for k, c in zip("lue", can) if c)
+    out: dict[str, ca.Function] = {}
     # the residuals of the row's conditions, its multiplier, its entry of the Newton matrix, 1/s
     il, iu = (1.0 / sl if can[0] else ca.SX(0)), (1.0 / su if can[1] else ca.SX(0))
     nu = eq * y + hu * lu - hl * ll

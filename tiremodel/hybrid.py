@@ -212,18 +212,19 @@ class _QuietFailure:
 
     def __init__(self, call: Callable[..., list[np.ndarray]]) -> None:
         self.call = call
+        self._sink = io.StringIO()  # one per call site, emptied before each call (a stretch's hot path)
 
     def __call__(self, *args: Any) -> list[np.ndarray]:
-        saved, sys.stderr = sys.stderr, io.StringIO()
+        sink = self._sink
+        sink.seek(0)
+        sink.truncate()
+        saved, sys.stderr = sys.stderr, sink
         try:
             out = self.call(*args)
-        except RuntimeError:
+        finally:
             sys.stderr = saved
-            raise
-        text = sys.stderr.getvalue()
-        sys.stderr = saved
-        if text:
-            saved.write(text)
+        if sink.tell():
+            saved.write(sink.getvalue())
         return out
 
 
