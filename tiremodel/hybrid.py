@@ -48,7 +48,9 @@ from __future__ import annotations
 
 import io
 import math
+import signal
 import sys
+import threading
 import time
 from collections import deque
 from collections.abc import Callable, Mapping
@@ -167,6 +169,48 @@ class InitialState:
     x: float = 0.0
 
 
+class _Interrupt:
+    """Ctrl-C during a run, noted by a SIGINT handler of the run's own and acted on between IDAS calls.
+
+    CasADi looks for Python's pending signals inside its evaluations: with
+    Python's default handler, a Ctrl-C that lands inside an IDAS call raises
+    there and becomes that call's failure (IDA_RES_FAIL, "res failed:
+    KeyboardInterrupt"), which the engine's retries took for a hard step, so
+    the run went on. While a run goes on in the main thread (where Python runs
+    signal handlers) with the default handler installed, Ctrl-C only sets a
+    flag, and :meth:`check`, called at every stretch and segment, raises
+    KeyboardInterrupt. A run inside a run (a controller that simulates) shares
+    the outer run's flag.
+    """
+
+    def __init__(self) -> None:
+        self.pending = False
+        self._saved: Any = None
+        self._outer: _Interrupt | None = None
+
+    def __enter__(self) -> _Interrupt:
+        if threading.current_thread() is threading.main_thread():
+            current = signal.getsignal(signal.SIGINT)
+            if current is signal.default_int_handler:
+                self._saved = signal.signal(signal.SIGINT, self._note)
+            elif isinstance(getattr(current, "__self__", None), _Interrupt):
+                self._outer = current.__self__  # type: ignore[union-attr]
+        return self
+
+    def _note(self, signum: int, frame: Any) -> None:
+        self.pending = True
+
+    def __exit__(self, *exc: object) -> None:
+        if self._saved is not None:
+            signal.signal(signal.SIGINT, self._saved)
+            self._saved = None
+
+    def check(self) -> None:
+        """Raise KeyboardInterrupt if Ctrl-C was pressed during the run."""
+        if self.pending or (self._outer is not None and self._outer.pending):
+            raise KeyboardInterrupt
+
+
 @dataclass
 class _Run:
     """The state of one simulation: buffers, event log, statistics and the current segment.
@@ -181,6 +225,7 @@ class _Run:
     To: np.ndarray
     log: EventLog
     wall: float
+    interrupt: _Interrupt
     row: int = 0
     recent_crossings: deque[float] = field(default_factory=lambda: deque(maxlen=ZENO_COUNT))
     stats: dict[str, int] = field(default_factory=lambda: {
@@ -512,18 +557,21 @@ class HybridSimulator:
         self._check_plausible(initial, inputs)
         grid = self._grid(t_end, dt_out)
         n = len(grid)
-        # rows as contiguous columns (column-major), as CasADi reads and writes them
-        run = _Run(grid, np.empty((self.nx, n), order="F"), np.empty((self.nu, n), order="F"), np.empty(n),
-                   EventLog(), time.perf_counter())
-        try:
-            self._simulate(run, initial, inputs, t_end, controller, sample_time)
-        except (TireModelError, KeyboardInterrupt) as exc:
-            err = exc if isinstance(exc, TireModelError) else RunInterrupted(
-                f"interrupted at t = {run.log.t_segment:.6g} s", run.log.t_segment)
-            err.partial_result = self._result(run, False, str(err))
-            if err is exc:
-                raise
-            raise err from None
+        with _Interrupt() as interrupt:
+            # rows as contiguous columns (column-major), as CasADi reads and writes them
+            run = _Run(grid, np.empty((self.nx, n), order="F"), np.empty((self.nu, n), order="F"), np.empty(n),
+                       EventLog(), time.perf_counter(), interrupt)
+            try:
+                self._simulate(run, initial, inputs, t_end, controller, sample_time)
+                interrupt.check()
+            except (TireModelError, KeyboardInterrupt) as exc:
+                t_last = float(run.grid[run.row - 1]) if run.row else 0.0
+                err = exc if isinstance(exc, TireModelError) else RunInterrupted(
+                    f"interrupted at t = {t_last:.6g} s", t_last)
+                err.partial_result = self._result(run, False, str(err))
+                if err is exc:
+                    raise
+                raise err from None
         result = self._result(run, run.log.error is None, str(run.log.error or ""))
         if run.log.error is not None:
             run.log.error.partial_result = result
@@ -575,6 +623,7 @@ class HybridSimulator:
         log.inputs_at = lambda tau, Xs: self._inputs(inputs, log.t_segment, float(Xs[i_x]), held)
         i_stop = self.machine.index(Transition.STOP)
         for s, (ta, tb) in enumerate(zip(bounds[:-1], bounds[1:])):
+            run.interrupt.check()
             log.t_segment = ta
             # a run that starts at rest or backwards is judged stopped only from its first output step on
             log.disarmed = frozenset({i_stop}) if s == 0 and i_stop is not None and initial.speed <= 0 else frozenset()
@@ -636,6 +685,7 @@ class HybridSimulator:
         runs = _gap_runs(points)
         i = 0
         while i < len(points):
+            run.interrupt.check()
             h = points[i] - pos
             if h <= 1e-13 * max(1.0, abs(pos)):  # a crossing located on a point: the point shows the new state
                 run.store(X[:, None], U, np.array([pos]), np.flatnonzero(is_row[i:i + 1]))
