@@ -181,6 +181,55 @@ def _print_controller(summary: dict[str, Any], path: Path) -> None:
 
 
 # -- simulate -------------------------------------------------------------------------------
+class _Finishing:
+    """Ctrl-C while ``simulate`` writes the rows it computed: the first is noted and the files are finished; a
+    second abandons them (Python's own KeyboardInterrupt, exit 130 with nothing more written).
+
+    A long run's CSV takes a while to write (some 10 s a million rows); a Ctrl-C then would lose rows already
+    computed. Only in the main thread with Python's default handler installed (else nothing changes).
+    """
+
+    def __init__(self, what: str) -> None:
+        self.what = what
+        self.hit = False
+        self._saved: Any = None
+
+    def __enter__(self) -> _Finishing:
+        import signal
+        import threading
+
+        if threading.current_thread() is threading.main_thread() and \
+                signal.getsignal(signal.SIGINT) is signal.default_int_handler:
+            self._saved = signal.signal(signal.SIGINT, self._note)
+        return self
+
+    def _note(self, signum: int, frame: Any) -> None:
+        import signal
+
+        self.hit = True
+        signal.signal(signal.SIGINT, signal.default_int_handler)  # a second Ctrl-C abandons the files
+        print(f"interrupted: finishing {self.what} (Ctrl-C again to abandon it)", file=sys.stderr, flush=True)
+
+    def __exit__(self, *exc: object) -> None:
+        import signal
+
+        if self._saved is not None:
+            signal.signal(signal.SIGINT, self._saved)
+
+
+def _write_results(result: Any, out: Path, events: Path | None, summary: dict[str, Any] | None) -> list[str]:
+    """Write a run's rows, its events (``--events``) and its controller summary; the files written."""
+    result.write_csv(out)
+    written = [str(out)]
+    if events:
+        result.write_events_csv(events)
+        written.append(str(events))
+    if summary is not None:
+        _write_json(controller_summary_path(out), summary)
+        written.append(str(controller_summary_path(out)))
+    return written
+
+
 def _cmd_simulate(args: argparse.Namespace) -> int:
     out = Path(args.out)
     events = Path(args.events) if args.events else None
@@ -199,30 +248,25 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
         in_file(err, scn.file)
         partial = getattr(err, "partial_result", None)
         if partial is not None and len(partial):
-            partial.write_csv(out)
-            if events:
-                partial.write_events_csv(events)
-            written = [str(out), *([str(events)] if events else [])]
-            summary = getattr(err, "controller_summary", None)
-            if summary is not None:
-                _write_json(controller_summary_path(out), summary)
-                written.append(str(controller_summary_path(out)))
+            with _Finishing(str(out)):
+                written = _write_results(partial, out, events, getattr(err, "controller_summary", None))
             err.args = (f"{err} (results up to t = {partial.t[-1]:.6g} s written to {', '.join(written)})",)
         raise
     result, summary = outcome.result, outcome.summary
-    result.write_csv(out)
-    if events:
-        result.write_events_csv(events)
-    if summary is not None:
-        path = controller_summary_path(out)
-        _write_json(path, summary)
-        _print_controller(summary, path)
-    if args.plot:
-        from .figures import plot_result
+    with _Finishing(str(out)) as finishing:
+        written = _write_results(result, out, events, summary)
+        if args.plot:
+            from .figures import plot_result
 
-        demand = scn.inputs["T"].value(result.t) if "T" in scn.inputs else None
-        plot_result(result, args.plot, title=scn.name, tire_radius=scn.tire.tire_radius, demand=demand,
-                    slip=scn.tire.slip_friction_parameterization.value.lower())
+            demand = scn.inputs["T"].value(result.t) if "T" in scn.inputs else None
+            plot_result(result, args.plot, title=scn.name, tire_radius=scn.tire.tire_radius, demand=demand,
+                        slip=scn.tire.slip_friction_parameterization.value.lower())
+            written.append(str(args.plot))
+    if finishing.hit:
+        raise CommandError(f"{scn.file}: interrupted after the run, whose results are written in full to "
+                           f"{', '.join(written)}", EXIT_INTERRUPTED)
+    if summary is not None:
+        _print_controller(summary, controller_summary_path(out))
     fig = measure(result)
     print(f"{scn.name}: {len(result)} rows to {out}, {len(result.mode_changes)} mode changes, "
           f"final V_x {fig['final_speed']:.6g} m/s, distance {fig['distance']:.6g} m, "

@@ -171,3 +171,44 @@ def test_a_command_line_error_is_one_line_exit_2(capsys, argv, needle):
         main(argv)
     assert exc.value.code == 2
     _one_error(capsys, needle, "--help")
+
+
+# -- Ctrl-C while the rows computed are written -----------------------------------------------------
+def _interrupted_writes(monkeypatch, presses: int) -> list[int]:
+    """SimulationResult.write_csv with ``presses`` Ctrl-Cs as it starts writing; the rows it wrote."""
+    import signal
+
+    from tiremodel.results import SimulationResult
+
+    real = SimulationResult.write_csv
+    rows: list[int] = []
+
+    def write_csv(self, path):
+        for _ in range(presses):
+            signal.raise_signal(signal.SIGINT)
+        real(self, path)
+        rows.append(len(self))
+
+    monkeypatch.setattr(SimulationResult, "write_csv", write_csv)
+    return rows
+
+
+def test_ctrl_c_while_the_results_are_written_finishes_them_and_exits_130(tmp_path, capsys, monkeypatch,
+                                                                          default_sigint):
+    rows = _interrupted_writes(monkeypatch, 1)
+    path = write(tmp_path, "s.toml", scenario())
+    out, events = tmp_path / "r.csv", tmp_path / "e.csv"
+    assert main(["simulate", str(path), "--out", str(out), "--events", str(events)]) == 130
+    lines = stderr_lines(capsys.readouterr())
+    assert lines[0] == f"interrupted: finishing {out} (Ctrl-C again to abandon it)"
+    assert len(lines) == 2 and lines[1].startswith(f"error: {path}: interrupted after the run") \
+        and "written in full" in lines[1] and str(events) in lines[1]
+    assert out.read_text().count("\n") == rows[0] + 1 and events.exists()  # every row and the header
+
+
+def test_a_second_ctrl_c_abandons_the_files(tmp_path, capsys, monkeypatch, default_sigint):
+    _interrupted_writes(monkeypatch, 2)
+    path = write(tmp_path, "s.toml", scenario())
+    out = tmp_path / "r.csv"
+    assert main(["simulate", str(path), "--out", str(out)]) == 130
+    assert stderr_lines(capsys.readouterr())[-1] == "error: interrupted"

@@ -17,6 +17,9 @@ RESULT_COLUMNS = ("t", "x", "V_x", "Omega", "S", "F_x", "F_rr", "N", "mu_s", "mu
 EXTRA_COLUMNS = ("v_s", "F_s", "F_k", "brake")
 """Columns written after the required ones (and after ``u``/``Omega_t`` when present)."""
 
+CSV_BLOCK = 65536
+"""Rows turned into text and written at a time by :meth:`SimulationResult.write_csv`."""
+
 
 @dataclass(frozen=True)
 class Event:
@@ -103,14 +106,21 @@ class SimulationResult:
         return (s["E_stored"] - s["E_stored"][0]) - supplied
 
     def write_csv(self, path: str | Path) -> None:
-        """Write RESULT.csv: a header, one row per output time, SI units."""
+        """Write RESULT.csv: a header, one row per output time, SI units.
+
+        The rows are turned into text and written :data:`CSV_BLOCK` at a time, so
+        that a long run's text is never held whole (a million rows of 20 columns
+        are some 3 GB as Python strings).
+        """
         cols = list(self.columns)
-        # each column to text at once: integers for the discrete states, the shortest exact repr otherwise
-        text = [list(map(str, np.asarray(self.signals[c]).astype(int).tolist())) if c in ("mode", "brake", "slip_region")
-                else list(map(repr, np.asarray(self.signals[c], dtype=float).tolist())) for c in cols]
+        # integers for the discrete states, the shortest exact repr otherwise
+        arrays = [(np.asarray(self.signals[c]).astype(int), str) if c in ("mode", "brake", "slip_region")
+                  else (np.asarray(self.signals[c], dtype=float), repr) for c in cols]
         with open(path, "w", newline="") as fh:
             fh.write(",".join(cols) + "\n")  # Unix line ends, which awk and cut read as they are
-            fh.writelines(",".join(row) + "\n" for row in zip(*text))
+            for start in range(0, len(self), CSV_BLOCK):
+                text = [map(fmt, a[start:start + CSV_BLOCK].tolist()) for a, fmt in arrays]
+                fh.write("".join([",".join(row) + "\n" for row in zip(*text)]))
 
     def write_events_csv(self, path: str | Path) -> None:
         """Write EVENTS.csv: ``t, from_mode, to_mode, reason``, one row per mode change."""
