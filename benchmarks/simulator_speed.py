@@ -292,7 +292,8 @@ def _load() -> str:
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--repeats", type=int, default=5)
-    ap.add_argument("--profile", action="store_true", help="print where the warm simulator's time goes, per case")
+    ap.add_argument("--profile", action="store_true",
+                    help="print where the warm simulator's time goes, per case, by component (IDAS, kernels, ...)")
     ap.add_argument("--markdown", action="store_true", help="also print the table as Markdown (for RESULTS.md)")
     args = ap.parse_args(argv)
     print(f"python {sys.version.split()[0]}, casadi {ca.__version__}, scipy {scipy.__version__}, "
@@ -304,6 +305,7 @@ def main(argv=None) -> int:
     print(hdr)
     print("-" * len(hdr))
     profiles = []
+    marginal: dict = {}
     md = ["| scenario | output | rows | tiremodel cold (s) | tiremodel warm (s) | warm, CasADi VM (s) | "
           + " | ".join(f"{m} (s)" for m in METHODS)
           + " | warm / fastest | same, CPU time | VM / fastest | cold / fastest | mode changes (tm / scipy) "
@@ -347,8 +349,9 @@ def main(argv=None) -> int:
                   + "".join(f"{times[m]:>9.4f}" for m in METHODS)
                   + f" {warm / fastest:>12.2f} {cpu['warm'] / fastest_cpu:>6.2f} {warm_vm / fastest:>10.2f}"
                   + f" {cold / fastest:>12.2f} {f'{ev_tm}/{ev_sp}':>12} {dV:>11.2e}")
+            marginal.setdefault(name, {})[step] = (len(res), warm, fastest)
             if args.profile:
-                profiles.append((f"{name} at {step}", _profile(warm_run)))
+                profiles.append((f"{name} at {step}", _profile(sim, warm_run, args.repeats)))
     print("\ntm = tiremodel (IDAS, reltol 1e-9), cold = simulator built and run as `tiremodel simulate` does, warm = "
           "a second run of the same simulator (its guards and outputs compiled to C), warm VM = the same on CasADi's "
           "VM (no C compiler);\nwarm, its two ratios, VM and the scipy columns are measured interleaved, best of "
@@ -358,22 +361,94 @@ def main(argv=None) -> int:
           "max|dV|: largest difference of V_x on the output grid.")
     if args.markdown:
         print("\n" + "\n".join(md))
+    print("\nwhat one more output row costs (from the table's warm and fastest scipy times):\n" + _per_row(marginal))
     for title, text in profiles:
-        print(f"\nprofile of the warm run, {title} (tottime, s):\n{text}")
+        print(f"\nwhere the warm run's time goes, {title} (the fastest of {args.repeats} instrumented runs):\n{text}")
     return 0
 
 
-def _profile(fn) -> str:
-    """The warm run's own time by function, largest first (cProfile)."""
-    import cProfile
-    import io
-    import pstats
-    prof = cProfile.Profile()
-    prof.runcall(fn)
-    out = io.StringIO()
-    pstats.Stats(prof, stream=out).sort_stats("tottime").print_stats(8)
-    lines = [ln for ln in out.getvalue().splitlines() if ln.strip() and ("(" in ln or "ncalls" in ln)]
-    return "\n".join(lines[:10])
+class _Timed:
+    """A callable that adds the time spent in it to ``totals[key]`` and counts its calls.
+
+    A call made from within another call of the same key (the mode machine's
+    ``settle`` calling its ``crossed``) is neither timed nor counted again.
+    """
+
+    def __init__(self, fn, key: str, totals: dict) -> None:
+        self.fn, self.key, self.totals = fn, key, totals
+
+    def __call__(self, *args, **kwargs):
+        active = self.totals.setdefault("active", set())
+        if self.key in active:
+            return self.fn(*args, **kwargs)
+        active.add(self.key)
+        start = time.perf_counter()
+        try:
+            return self.fn(*args, **kwargs)
+        finally:
+            spent, calls = self.totals.get(self.key, (0.0, 0))
+            self.totals[self.key] = (spent + time.perf_counter() - start, calls + 1)
+            active.discard(self.key)
+
+
+COMPONENTS = ("IDAS", "outputs kernel", "guard and interpolant kernels", "invariants", "mode machine")
+"""The parts of a warm run the profile times; the rest of the run is "other (Python)"."""
+
+
+def _profile(sim: HybridSimulator, run, repeats: int) -> str:
+    """Where a warm run's time goes, by component: the fastest of ``repeats`` instrumented runs.
+
+    Every IDAS call (the integrators, through ``HybridSimulator.stepper``), every
+    kernel call (the outputs at the end of the run; the guards and the states'
+    interpolant during it), the invariant check and the mode machine's calls are
+    timed; what is left is the Python around them. The timers add about 0.5 us
+    a call, so the instrumented run is a little slower than the warm one.
+    """
+    import tiremodel.hybrid as hybrid
+
+    saved = (sim.stepper, sim._kernels, hybrid.check_invariants,
+             {name: getattr(sim.machine, name) for name in ("settle", "initial", "z", "crossed", "info")})
+    best: tuple[float, dict] = (math.inf, {})
+    try:
+        for _ in range(repeats):
+            totals: dict = {}
+            stepper = saved[0]
+            sim.stepper = lambda *a, _t=totals, **k: _Timed(stepper(*a, **k), "IDAS", _t)
+            sim._kernels = {key: _Timed(kernel, "outputs kernel" if key == "outputs" else
+                                        "guard and interpolant kernels", totals)
+                            for key, kernel in saved[1].items()}
+            hybrid.check_invariants = _Timed(saved[2], "invariants", totals)
+            for name, fn in saved[3].items():
+                setattr(sim.machine, name, _Timed(fn, "mode machine", totals))
+            start = time.perf_counter()
+            run()
+            total = time.perf_counter() - start
+            if total < best[0]:
+                best = (total, totals)
+    finally:
+        sim.stepper, sim._kernels, hybrid.check_invariants = saved[:3]
+        for name in saved[3]:
+            delattr(sim.machine, name)  # (the instance attributes go; the class's methods are seen again)
+    total, totals = best
+    lines = [f"{'component':<30} {'ms':>7} {'share':>6} {'calls':>6}"]
+    rest = total
+    for key in COMPONENTS:
+        spent, calls = totals.get(key, (0.0, 0))
+        rest -= spent
+        lines.append(f"{key:<30} {spent * 1e3:>7.3f} {spent / total:>6.0%} {calls:>6}")
+    lines.append(f"{'other (Python)':<30} {rest * 1e3:>7.3f} {rest / total:>6.0%}")
+    lines.append(f"{'instrumented run':<30} {total * 1e3:>7.3f}")
+    return "\n".join(lines)
+
+
+def _per_row(marginal: dict) -> str:
+    """What one more output row costs: (time at 1 ms - time at 10 ms) / (rows at 1 ms - rows at 10 ms)."""
+    lines = [f"{'scenario':<22} {'tm warm ns/row':>14} {'fastest scipy ns/row':>20}"]
+    for name, by_step in marginal.items():
+        (rows1, tm1, sp1), (rows10, tm10, sp10) = by_step["1 ms"], by_step["10 ms"]
+        extra = rows1 - rows10
+        lines.append(f"{name:<22} {(tm1 - tm10) / extra * 1e9:>14.0f} {(sp1 - sp10) / extra * 1e9:>20.0f}")
+    return "\n".join(lines)
 
 
 if __name__ == "__main__":
