@@ -24,6 +24,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any, NoReturn
 
 if TYPE_CHECKING:
+    from tiremodel.interrupts import InterruptNote
     from tiremodel.scenario import Scenario
 
 __all__ = ["main"]
@@ -181,40 +182,13 @@ def _print_controller(summary: dict[str, Any], path: Path) -> None:
 
 
 # -- simulate -------------------------------------------------------------------------------
-class _Finishing:
-    """Ctrl-C while ``simulate`` writes the rows it computed: the first is noted and the files are finished; a
-    second abandons them (Python's own KeyboardInterrupt, exit 130 with nothing more written).
+def _finishing(out: Path) -> InterruptNote:
+    """A Ctrl-C while ``simulate`` writes the rows it computed is noted and the files are finished (a long run's
+    CSV takes some 10 s a million rows); a second abandons them (exit 130, nothing more written)."""
+    from tiremodel.interrupts import InterruptNote
 
-    A long run's CSV takes a while to write (some 10 s a million rows); a Ctrl-C then would lose rows already
-    computed. Only in the main thread with Python's default handler installed (else nothing changes).
-    """
-
-    def __init__(self, what: str) -> None:
-        self.what = what
-        self.hit = False
-        self._saved: Any = None
-
-    def __enter__(self) -> _Finishing:
-        import signal
-        import threading
-
-        if threading.current_thread() is threading.main_thread() and \
-                signal.getsignal(signal.SIGINT) is signal.default_int_handler:
-            self._saved = signal.signal(signal.SIGINT, self._note)
-        return self
-
-    def _note(self, signum: int, frame: Any) -> None:
-        import signal
-
-        self.hit = True
-        signal.signal(signal.SIGINT, signal.default_int_handler)  # a second Ctrl-C abandons the files
-        print(f"interrupted: finishing {self.what} (Ctrl-C again to abandon it)", file=sys.stderr, flush=True)
-
-    def __exit__(self, *exc: object) -> None:
-        import signal
-
-        if self._saved is not None:
-            signal.signal(signal.SIGINT, self._saved)
+    return InterruptNote(once=True, on_press=lambda: print(
+        f"interrupted: finishing {out} (Ctrl-C again to abandon it)", file=sys.stderr, flush=True))
 
 
 def _write_results(result: Any, out: Path, events: Path | None, summary: dict[str, Any] | None) -> list[str]:
@@ -248,12 +222,12 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
         in_file(err, scn.file)
         partial = getattr(err, "partial_result", None)
         if partial is not None and len(partial):
-            with _Finishing(str(out)):
+            with _finishing(out):
                 written = _write_results(partial, out, events, getattr(err, "controller_summary", None))
             err.args = (f"{err} (results up to t = {partial.t[-1]:.6g} s written to {', '.join(written)})",)
         raise
     result, summary = outcome.result, outcome.summary
-    with _Finishing(str(out)) as finishing:
+    with _finishing(out) as finishing:
         written = _write_results(result, out, events, summary)
         if args.plot:
             from .figures import plot_result
@@ -262,7 +236,7 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
             plot_result(result, args.plot, title=scn.name, tire_radius=scn.tire.tire_radius, demand=demand,
                         slip=scn.tire.slip_friction_parameterization.value.lower())
             written.append(str(args.plot))
-    if finishing.hit:
+    if finishing.pressed:
         raise CommandError(f"{scn.file}: interrupted after the run, whose results are written in full to "
                            f"{', '.join(written)}", EXIT_INTERRUPTED)
     if summary is not None:

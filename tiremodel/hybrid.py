@@ -48,9 +48,7 @@ from __future__ import annotations
 
 import io
 import math
-import signal
 import sys
-import threading
 import time
 from collections import deque
 from collections.abc import Callable, Mapping
@@ -62,6 +60,7 @@ import numpy as np
 
 from .errors import RunInterrupted, ScenarioError, SolverError, TireModelError
 from .fastcall import BufferedFunction
+from .interrupts import InterruptNote
 from .invariants import check_invariants
 from .kernels import Kernel, build_kernels, call_size
 from .machine import EventLog, ModeMachine
@@ -169,48 +168,6 @@ class InitialState:
     x: float = 0.0
 
 
-class _Interrupt:
-    """Ctrl-C during a run, noted by a SIGINT handler of the run's own and acted on between IDAS calls.
-
-    CasADi looks for Python's pending signals inside its evaluations: with
-    Python's default handler, a Ctrl-C that lands inside an IDAS call raises
-    there and becomes that call's failure (IDA_RES_FAIL, "res failed:
-    KeyboardInterrupt"), which the engine's retries took for a hard step, so
-    the run went on. While a run goes on in the main thread (where Python runs
-    signal handlers) with the default handler installed, Ctrl-C only sets a
-    flag, and :meth:`check`, called at every stretch and segment, raises
-    KeyboardInterrupt. A run inside a run (a controller that simulates) shares
-    the outer run's flag.
-    """
-
-    def __init__(self) -> None:
-        self.pending = False
-        self._saved: Any = None
-        self._outer: _Interrupt | None = None
-
-    def __enter__(self) -> _Interrupt:
-        if threading.current_thread() is threading.main_thread():
-            current = signal.getsignal(signal.SIGINT)
-            if current is signal.default_int_handler:
-                self._saved = signal.signal(signal.SIGINT, self._note)
-            elif isinstance(getattr(current, "__self__", None), _Interrupt):
-                self._outer = current.__self__  # type: ignore[union-attr]
-        return self
-
-    def _note(self, signum: int, frame: Any) -> None:
-        self.pending = True
-
-    def __exit__(self, *exc: object) -> None:
-        if self._saved is not None:
-            signal.signal(signal.SIGINT, self._saved)
-            self._saved = None
-
-    def check(self) -> None:
-        """Raise KeyboardInterrupt if Ctrl-C was pressed during the run."""
-        if self.pending or (self._outer is not None and self._outer.pending):
-            raise KeyboardInterrupt
-
-
 @dataclass
 class _Run:
     """The state of one simulation: buffers, event log, statistics and the current segment.
@@ -225,7 +182,7 @@ class _Run:
     To: np.ndarray
     log: EventLog
     wall: float
-    interrupt: _Interrupt
+    interrupt: InterruptNote
     row: int = 0
     recent_crossings: deque[float] = field(default_factory=lambda: deque(maxlen=ZENO_COUNT))
     stats: dict[str, int] = field(default_factory=lambda: {
@@ -557,7 +514,9 @@ class HybridSimulator:
         self._check_plausible(initial, inputs)
         grid = self._grid(t_end, dt_out)
         n = len(grid)
-        with _Interrupt() as interrupt:
+        # Ctrl-C noted, and acted on at the next stretch or segment (tiremodel.interrupts: inside an IDAS call it
+        # would become the call's failure, which the retries take for a hard step)
+        with InterruptNote() as interrupt:
             # rows as contiguous columns (column-major), as CasADi reads and writes them
             run = _Run(grid, np.empty((self.nx, n), order="F"), np.empty((self.nu, n), order="F"), np.empty(n),
                        EventLog(), time.perf_counter(), interrupt)

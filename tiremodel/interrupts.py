@@ -1,0 +1,79 @@
+"""Ctrl-C noted instead of raised while a piece of work finishes or reaches a point where it can stop.
+
+CasADi looks for Python's pending signals inside its evaluations: with Python's
+default SIGINT handler a Ctrl-C that lands inside an IDAS call raises there and
+becomes that call's failure (IDA_RES_FAIL, "res failed: KeyboardInterrupt"),
+which a caller that retries failed calls takes for a hard step. And a Ctrl-C
+while a long run's rows are being written would lose rows already computed.
+:class:`InterruptNote` installs a handler that only notes the signal; the work
+looks at the note where it can stop (the simulator at every stretch and
+segment), or finishes first (the command line's writes).
+"""
+
+from __future__ import annotations
+
+import signal
+import threading
+from collections.abc import Callable
+from typing import Any
+
+__all__ = ["InterruptNote"]
+
+
+class InterruptNote:
+    """A ``with`` block during which Ctrl-C sets :attr:`pressed` instead of raising KeyboardInterrupt.
+
+    Parameters
+    ----------
+    once : bool
+        After the first Ctrl-C Python's own handler is back, so that a second
+        one raises KeyboardInterrupt at once (to abandon what is finishing).
+    on_press : callable, optional
+        Called (from the signal handler) at the first Ctrl-C.
+
+    Notes
+    -----
+    Only in the main thread (where Python runs signal handlers) and only over
+    Python's default handler; elsewhere the block runs as it would without
+    (:attr:`pressed` stays False). A note made inside another's block shares
+    the outer note (a simulation run inside a controller of another run).
+    """
+
+    def __init__(self, once: bool = False, on_press: Callable[[], None] | None = None) -> None:
+        self.once = once
+        self.on_press = on_press
+        self._pressed = False
+        self._saved: Any = None
+        self._outer: InterruptNote | None = None
+
+    @property
+    def pressed(self) -> bool:
+        """Whether Ctrl-C was pressed during the block (or the outer note's)."""
+        return self._pressed or (self._outer is not None and self._outer.pressed)
+
+    def __enter__(self) -> InterruptNote:
+        if threading.current_thread() is threading.main_thread():
+            current = signal.getsignal(signal.SIGINT)
+            if current is signal.default_int_handler:
+                self._saved = signal.signal(signal.SIGINT, self._note)
+            elif isinstance(getattr(current, "__self__", None), InterruptNote):
+                self._outer = current.__self__  # type: ignore[union-attr]
+        return self
+
+    def _note(self, signum: int, frame: Any) -> None:
+        first = not self._pressed
+        self._pressed = True
+        if self.once:
+            signal.signal(signal.SIGINT, signal.default_int_handler)
+        if first and self.on_press is not None:
+            self.on_press()
+
+    def __exit__(self, *exc: object) -> None:
+        if self._saved is not None:
+            signal.signal(signal.SIGINT, self._saved)
+            self._saved = None
+
+    def check(self) -> None:
+        """Raise KeyboardInterrupt if Ctrl-C was pressed during the block."""
+        if self.pressed:
+            raise KeyboardInterrupt
