@@ -21,7 +21,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from tiremodel.errors import ScenarioError, SolverError, TireModelError
+from tiremodel.errors import RunInterrupted, ScenarioError, SolverError, TireModelError
 
 __all__ = ["ScenarioRun", "find_scenarios", "pool_context", "report_stems", "run_file", "run_files"]
 
@@ -155,6 +155,8 @@ def _run_file(file: str, report: str | Path | None, stem: str, start: float) -> 
     try:
         scn = load_scenario(file)
         outcome = run_scenario(scn)
+    except RunInterrupted:  # the user's Ctrl-C ends the whole command, not only this scenario
+        raise KeyboardInterrupt from None
     except TireModelError as err:
         msg = str(err) if str(err).startswith(file) else f"{file}: {err}"
         code = EXIT_SOLVER if isinstance(err, SolverError) else EXIT_BAD_INPUT

@@ -32,7 +32,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from tiremodel.errors import ParameterError, ScenarioError, TireModelError
+from tiremodel.errors import ParameterError, RunInterrupted, ScenarioError, TireModelError
 from tiremodel.scenario import Scenario
 from tiremodel.units import Kind, to_si
 
@@ -146,6 +146,8 @@ def case_row(case: Case, file: str, warm: Any = None) -> tuple[dict[str, Any], A
     try:
         scn = parse_scenario(case.data, file)
         outcome = run_scenario(scn, warm_start=warm)
+    except RunInterrupted:  # the user's Ctrl-C ends the sweep, not only this case
+        raise KeyboardInterrupt from None
     except TireModelError as err:
         row.update(status="error", message=str(err).replace("\n", " "))
     else:

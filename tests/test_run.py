@@ -198,3 +198,22 @@ def test_an_unforeseen_error_in_one_scenario_is_its_error_and_the_others_run(tmp
     assert len(_lines(out, "PASS")) == 1
     (error,) = _lines(out, "ERROR")
     assert "a.toml: internal error: ZeroDivisionError: a bug" in error
+
+
+def test_ctrl_c_in_a_scenario_ends_the_whole_run_with_130(tmp_path, capsys, monkeypatch):
+    """A run interrupted by Ctrl-C (RunInterrupted, what the engine raises) is not that scenario's error: the
+    command stops there (it went on to the next scenario and exited 2, in one process)."""
+    import scenarios.dispatch as dispatch
+    from tiremodel.errors import RunInterrupted
+
+    ran = []
+
+    def interrupted(scn, **kw):
+        ran.append(scn.name)
+        raise RunInterrupted("interrupted at t = 0.1 s", 0.1)
+
+    monkeypatch.setattr(dispatch, "run_scenario", interrupted)
+    write(tmp_path, "a.toml", _passing("first"))
+    write(tmp_path, "b.toml", _passing("second"))
+    assert main(["run", str(tmp_path), "--workers", "1"]) == 130
+    assert ran == ["first"] and capsys.readouterr().err.strip().splitlines()[-1] == "error: interrupted"

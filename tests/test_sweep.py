@@ -137,6 +137,24 @@ def test_a_bad_case_is_rejected_before_any_runs(case_file, tmp_path, capsys):
     assert not out.exists()
 
 
+def test_ctrl_c_in_a_case_ends_the_sweep_with_130(case_file, tmp_path, capsys, monkeypatch):
+    """A case interrupted by Ctrl-C (RunInterrupted) is not an error row: the sweep stops there."""
+    import scenarios.sweep as sweep
+    from tiremodel.errors import RunInterrupted
+
+    ran = []
+
+    def interrupted(scn, **kw):
+        ran.append(scn.initial.speed)
+        raise RunInterrupted("interrupted at t = 0.1 s", 0.1)
+
+    monkeypatch.setattr(sweep, "run_scenario", interrupted)
+    out = tmp_path / "r.csv"
+    assert main(["sweep", str(case_file), *_grid(TORQUES[-2:], SPEEDS[:2]), "--out", str(out), "--workers", "1"]) \
+        == 130
+    assert len(ran) == 1 and capsys.readouterr().err.strip().splitlines()[-1] == "error: interrupted"
+
+
 def test_a_case_whose_solver_fails_is_an_error_row_and_the_others_run(case_file, tmp_path, capsys, monkeypatch):
     import scenarios.sweep as sweep
     from tiremodel.errors import SolverError
