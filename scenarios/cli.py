@@ -315,26 +315,40 @@ def _cmd_run(args: argparse.Namespace) -> int:
         check_directory("--junit", Path(args.junit).parent)
         check_outputs(files, {"--junit": args.junit})
 
+    finished: dict[str, Any] = {}
+
     def show(run: Any, done: int, total: int) -> None:
+        finished[run.file] = run
         if sys.stderr.isatty():
             print("\r\033[K", end="", file=sys.stderr)
         print(run.line(), flush=True)
         progress_line(done, total, run.file)
 
-    runs = run_files(files, workers=args.workers, report=report, on_result=show)
+    try:
+        runs = run_files(files, workers=args.workers, report=report, on_result=show)
+        interrupted = False
+    except KeyboardInterrupt:  # Ctrl-C: the report and JUnit XML of the scenarios that finished, then exit 130
+        runs = [finished[str(f)] for f in files if str(f) in finished]
+        interrupted = True
+    written = []
     if report is not None:
         from .report import write_html, write_json
 
         write_json(runs, report / "report.json")
         page = write_html(runs, report)
+        written.append(str(page))
         print(f"report: {page}", file=sys.stderr)
     if args.junit:
         from .report import write_junit
 
-        write_junit(runs, Path(args.junit), files)
+        write_junit(runs, Path(args.junit), [Path(r.file) for r in runs])
+        written.append(str(args.junit))
     counts = {k: sum(r.status == k for r in runs) for k in ("pass", "fail", "error")}
     print(f"{counts['pass']} of {len(runs)} scenarios passed, {counts['fail']} failed, {counts['error']} errors",
           file=sys.stderr)
+    if interrupted:
+        raise CommandError(f"interrupted after {len(runs)} of {len(files)} scenarios"
+                           + (f"; theirs written to {', '.join(written)}" if written else ""), EXIT_INTERRUPTED)
     return exit_code(runs)
 
 

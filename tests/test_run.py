@@ -200,20 +200,32 @@ def test_an_unforeseen_error_in_one_scenario_is_its_error_and_the_others_run(tmp
     assert "a.toml: internal error: ZeroDivisionError: a bug" in error
 
 
-def test_ctrl_c_in_a_scenario_ends_the_whole_run_with_130(tmp_path, capsys, monkeypatch):
+def test_ctrl_c_in_a_scenario_ends_the_whole_run_with_130_and_reports_those_finished(tmp_path, capsys,
+                                                                                     monkeypatch):
     """A run interrupted by Ctrl-C (RunInterrupted, what the engine raises) is not that scenario's error: the
-    command stops there (it went on to the next scenario and exited 2, in one process)."""
+    command stops there (it went on to the next scenario and exited 2, in one process), and the report and
+    JUnit XML have the scenarios that finished."""
     import scenarios.dispatch as dispatch
     from tiremodel.errors import RunInterrupted
 
+    real = dispatch.run_scenario
     ran = []
 
     def interrupted(scn, **kw):
         ran.append(scn.name)
-        raise RunInterrupted("interrupted at t = 0.1 s", 0.1)
+        if scn.name == "second":
+            raise RunInterrupted("interrupted at t = 0.1 s", 0.1)
+        return real(scn, **kw)
 
     monkeypatch.setattr(dispatch, "run_scenario", interrupted)
-    write(tmp_path, "a.toml", _passing("first"))
-    write(tmp_path, "b.toml", _passing("second"))
-    assert main(["run", str(tmp_path), "--workers", "1"]) == 130
-    assert ran == ["first"] and capsys.readouterr().err.strip().splitlines()[-1] == "error: interrupted"
+    d = tmp_path / "scn"
+    d.mkdir()
+    for i, name in enumerate(("first", "second", "third")):
+        write(d, f"{i}.toml", _passing(name))
+    report, junit = tmp_path / "report", tmp_path / "junit.xml"
+    assert main(["run", str(d), "--workers", "1", "--report", str(report), "--junit", str(junit)]) == 130
+    assert ran == ["first", "second"]
+    last = capsys.readouterr().err.strip().splitlines()[-1]
+    assert last == f"error: interrupted after 1 of 3 scenarios; theirs written to {report / 'index.html'}, {junit}"
+    assert [r["name"] for r in json.loads((report / "report.json").read_text())] == ["first"]
+    assert [c.get("name") for c in ET.parse(junit).iter("testcase")] == ["0.toml"]
