@@ -341,7 +341,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
     if args.junit:
         from .report import write_junit
 
-        write_junit(runs, Path(args.junit), [Path(r.file) for r in runs])
+        write_junit(runs, Path(args.junit))
         written.append(str(args.junit))
     counts = {k: sum(r.status == k for r in runs) for k in ("pass", "fail", "error")}
     print(f"{counts['pass']} of {len(runs)} scenarios passed, {counts['fail']} failed, {counts['error']} errors",

@@ -41,9 +41,10 @@ def write_json(runs: Sequence[ScenarioRun], path: Path) -> None:
     path.write_text(json.dumps(rows, indent=2, allow_nan=False, default=str) + "\n")
 
 
-def write_junit(runs: Sequence[ScenarioRun], path: Path, files: Sequence[Path]) -> None:
+def write_junit(runs: Sequence[ScenarioRun], path: Path) -> None:
     """JUnit XML: one testcase per scenario; a broken bound is a failure, a bad file or a solver failure an error."""
-    stems = report_stems(list(files))
+    files = [Path(r.file) for r in runs]
+    stems = report_stems(files)
     suite = ET.Element("testsuite", name="tiremodel run", tests=str(len(runs)),
                        failures=str(sum(r.status == "fail" for r in runs)),
                        errors=str(sum(r.status == "error" for r in runs)), skipped="0",
