@@ -152,6 +152,23 @@ def test_breakaway_on_torque_ramp(make, ramp_time):
     assert res.Omega[-1] == pytest.approx((impulse - M * R * v_end) / J, rel=REL)
 
 
+@pytest.mark.parametrize("dt_out", [0.001, 0.01, 0.1])
+def test_breakaway_is_located_to_time_tol_whatever_the_output_step(make, dt_out):
+    # The breakaway above (0.5 s ramp: F_req = a t) seen from output grids of 1 ms to 0.1 s: the guards are looked
+    # at every row or every check step (10 ms), so the first bracket of the crossing is 1 to 10 ms wide, and it
+    # must still end within SolverOptions.time_tol (1e-10 s) of the crossing, the same instant on every grid.
+    # The guard (F_s - |F_req|) / (m g) counts as crossed below -guard_tol, i.e. at F_req = mu_s N + guard_tol m g,
+    # reached guard_tol m g / a after t_b; the instant returned is the crossed end of a bracket of width
+    # time_tol .. 2 time_tol about it.
+    sim, _ = make(static_friction_coefficient=0.3, kinetic_friction_coefficient=0.2, initial_traction_state=TRACTION)
+    torque = Profile((0.0, 0.5, 2.0), (0.0, 1200.0, 1200.0))
+    res = sim.run(InitialState(speed=0.0), {"T": torque, "N": const(N)}, t_end=2.0, dt_out=dt_out)
+    a = R * 1200.0 / (J * 0.5 * MOBILITY)
+    t_cross = 0.3 * N / a + sim.options.guard_tol * M * GRAVITY / a
+    (event,) = mode_events(res)
+    assert 0.0 <= event.t - t_cross <= 2 * sim.options.time_tol + 1e-15
+
+
 # -- 3. a slipping wheel locks by a plastic impulse --------------------------------------------
 @pytest.mark.parametrize("omega0", [30.0, 32.0, 36.0], ids=["braking-1.0", "braking-0.4", "driving+0.8"])
 def test_slipping_wheel_locks(make, omega0):

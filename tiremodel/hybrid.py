@@ -121,7 +121,8 @@ class SolverOptions:
     guard_tol : float
         A guard (scaled to order one) counts as crossed below ``-guard_tol``.
     time_tol : float
-        Width of the bracket in which a crossing is located [s].
+        Width of the bracket in which a crossing is located [s] (times
+        max(1, t)), whatever the distance between detection points.
     max_events : int
         Most located crossings in one run (a bound on the work any input can cause).
     max_steps : int
@@ -849,8 +850,10 @@ class HybridSimulator:
         width = tb - ta
         t_est = self._hermite_root(ta, Xa, Za, tb, X_right, Z_right, U, offsets, fa, fb)
         if t_est is not None:
-            # a bracket [t_lo, t_hi] of width delta..2*delta about the estimate, both ends from one IDAS call
-            delta = max(self.options.time_tol * max(1.0, abs(run.log.t_segment + tb)), 1e-7 * width)
+            # a bracket [t_lo, t_hi] of width delta..2*delta about the estimate, both ends from one IDAS call (time_tol
+            # however wide the interval: a bracket of 1e-7 of a 10 ms interval put a breakaway 1 ns late, Omega
+            # 1e-7 rad/s off)
+            delta = self.options.time_tol * max(1.0, abs(run.log.t_segment + tb))
             t_hi = min(tb, t_est + delta)
             if self._band_exit in self._armed[self._discrete(Xa)]:
                 # leaving the band changes only the armed guards (the equations stay, so IDAS goes on past it,
