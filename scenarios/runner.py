@@ -13,6 +13,7 @@ from __future__ import annotations
 import math
 import multiprocessing
 import os
+import signal
 import sys
 import time
 from collections.abc import Callable, Iterator, Sequence
@@ -23,7 +24,7 @@ from typing import Any
 
 from tiremodel.errors import RunInterrupted, ScenarioError, SolverError, TireModelError
 
-__all__ = ["ScenarioRun", "find_scenarios", "pool_context", "report_stems", "run_file", "run_files"]
+__all__ = ["ScenarioRun", "find_scenarios", "in_worker", "report_stems", "run_file", "run_files", "worker_pool"]
 
 EXIT_OK, EXIT_FAILED, EXIT_BAD_INPUT, EXIT_SOLVER = 0, 1, 2, 3
 
@@ -192,10 +193,49 @@ def _run_file(file: str, report: str | Path | None, stem: str, start: float) -> 
     return run
 
 
-def pool_context() -> Any:
-    """The start method of the worker processes: fork where there is one, else spawn."""
+def worker_pool(workers: int) -> ProcessPoolExecutor:
+    """Worker processes for scenarios (``run``, ``sweep``): fork where there is one, else spawn.
+
+    A Ctrl-C sent to the whole command (the terminal's process group) reaches
+    every worker. One running a scenario stops it (:func:`in_worker`); one that
+    waits for work only notes it (it died printing a traceback). Either starts
+    no further task, so the command ends as soon as the running scenarios have
+    stopped, not after the tasks already queued to the workers.
+    """
     methods = multiprocessing.get_all_start_methods()
-    return multiprocessing.get_context("fork" if "fork" in methods else "spawn")
+    context = multiprocessing.get_context("fork" if "fork" in methods else "spawn")
+    return ProcessPoolExecutor(max_workers=workers, mp_context=context, initializer=_between_tasks)
+
+
+_interrupted = False
+"""Whether Ctrl-C reached this worker process (then it starts no further task)."""
+
+
+def in_worker(fn: Callable[..., Any], *args: Any) -> Any:
+    """``fn(*args)`` in a worker of :func:`worker_pool`, with Python's own Ctrl-C handler while it runs.
+
+    Raises KeyboardInterrupt without running ``fn`` once a Ctrl-C has reached the worker.
+    """
+    global _interrupted
+    if _interrupted:
+        raise KeyboardInterrupt
+    signal.signal(signal.SIGINT, signal.default_int_handler)
+    try:
+        return fn(*args)
+    except KeyboardInterrupt:
+        _interrupted = True
+        raise
+    finally:
+        _between_tasks()
+
+
+def _between_tasks() -> None:
+    signal.signal(signal.SIGINT, _note_interrupt)
+
+
+def _note_interrupt(signum: int, frame: Any) -> None:
+    global _interrupted
+    _interrupted = True
 
 
 def _in_order(files: Sequence[Path], report: Path | None, stems: dict[Path, str],
@@ -204,15 +244,20 @@ def _in_order(files: Sequence[Path], report: Path | None, stems: dict[Path, str]
         for f in files:
             yield run_file(f, report, stems[f])
         return
-    with ProcessPoolExecutor(max_workers=min(workers, len(files)), mp_context=pool_context()) as pool:
-        futures: dict[Future[ScenarioRun], Path] = {pool.submit(run_file, f, report, stems[f]): f for f in files}
-        for fut in as_completed(futures):
-            try:
-                yield fut.result()
-            except Exception as exc:  # a worker died (out of memory, a crash in C): that scenario's error
-                f = futures[fut]
-                yield ScenarioRun(str(f), "error", EXIT_SOLVER, message=f"{f}: the worker process failed: "
-                                                                        f"{type(exc).__name__}: {exc}")
+    with worker_pool(min(workers, len(files))) as pool:
+        futures: dict[Future[ScenarioRun], Path] = {pool.submit(in_worker, run_file, f, report, stems[f]): f
+                                                    for f in files}
+        try:
+            for fut in as_completed(futures):
+                try:
+                    yield fut.result()
+                except Exception as exc:  # a worker died (out of memory, a crash in C): that scenario's error
+                    f = futures[fut]
+                    yield ScenarioRun(str(f), "error", EXIT_SOLVER, message=f"{f}: the worker process failed: "
+                                                                            f"{type(exc).__name__}: {exc}")
+        except BaseException:  # Ctrl-C (or the caller stopped early): the scenarios not started are not run
+            pool.shutdown(wait=True, cancel_futures=True)
+            raise
 
 
 def run_files(files: Sequence[Path], *, workers: int | None = None, report: Path | None = None,

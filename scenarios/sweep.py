@@ -246,18 +246,17 @@ def _local(chunks: list[list[Case]], file: str, workers: int) -> Iterator[list[d
         for chunk in chunks:
             yield run_chunk(chunk, file)
         return
-    from concurrent.futures import ProcessPoolExecutor, as_completed
+    from concurrent.futures import as_completed
 
-    from .runner import pool_context
+    from .runner import in_worker, worker_pool
 
-    with ProcessPoolExecutor(max_workers=workers, mp_context=pool_context()) as pool:
-        futures = [pool.submit(run_chunk, chunk, file) for chunk in chunks]
+    with worker_pool(workers) as pool:
+        futures = [pool.submit(in_worker, run_chunk, chunk, file) for chunk in chunks]
         try:
             for fut in as_completed(futures):
                 yield fut.result()
-        except BaseException:
-            for fut in futures:
-                fut.cancel()
+        except BaseException:  # Ctrl-C: the chunks not started are not run
+            pool.shutdown(wait=True, cancel_futures=True)
             raise
 
 

@@ -44,6 +44,11 @@ def mixed(tmp_path):
     return d
 
 
+ENDLESS = scenario(name="endless", input={"torque": "1000 N*m"}, simulation={"stop_time": "1e5 s", "output_step": "1 s"},
+                   controller={"type": "mpc", "sample_time": "10 ms"})
+"""A closed-loop run of 1e7 controller samples (hours): what only a Ctrl-C ends."""
+
+
 def _lines(out: str, kind: str) -> list[str]:
     return [line for line in out.splitlines() if line.startswith(kind)]
 
@@ -198,6 +203,44 @@ def test_an_unforeseen_error_in_one_scenario_is_its_error_and_the_others_run(tmp
     assert len(_lines(out, "PASS")) == 1
     (error,) = _lines(out, "ERROR")
     assert "a.toml: internal error: ZeroDivisionError: a bug" in error
+
+
+def ctrl_c_to_the_group(cmd: list[str], ready: Any) -> tuple[int, str]:
+    """Run ``cmd`` in a process group of its own, wait for ``ready(proc)``, then send the group a Ctrl-C (SIGINT),
+    as a terminal does; return the exit code and stderr. A command that is still running after two minutes is
+    killed (the caller's assertions then fail)."""
+    import signal
+
+    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True)
+    try:
+        ready(proc)
+        os.killpg(proc.pid, signal.SIGINT)
+        _, err = proc.communicate(timeout=120)
+    finally:
+        if proc.poll() is None:
+            os.killpg(proc.pid, signal.SIGKILL)
+            proc.wait()
+    return proc.returncode, err
+
+
+def test_ctrl_c_to_the_whole_command_ends_it_without_a_traceback_from_an_idle_worker(tmp_path):
+    """The terminal's Ctrl-C reaches every process of the command's group. The worker running a scenario (one of
+    hours) stops it; the one that has finished its scenario and waits for work only notes it (it died printing a
+    multiprocessing traceback); the command exits 130 with its one line."""
+    d = tmp_path / "scn"
+    d.mkdir()
+    write(d, "a_long.toml", ENDLESS)
+    write(d, "b_short.toml", _passing("short"))
+
+    def short_passed(proc: subprocess.Popen[str]) -> None:  # its worker is idle from then on
+        first = proc.stdout.readline() if proc.stdout else ""
+        assert first.startswith("PASS short"), first
+
+    code, err = ctrl_c_to_the_group([sys.executable, "-m", "scenarios", "run", str(d), "--workers", "2"],
+                                    short_passed)
+    assert code == 130
+    assert "Traceback" not in err, err
+    assert err.strip().splitlines()[-1] == "error: interrupted after 1 of 2 scenarios"
 
 
 def test_ctrl_c_in_a_scenario_ends_the_whole_run_with_130_and_reports_those_finished(tmp_path, capsys,

@@ -17,6 +17,7 @@ import pytest
 from scenarios.cli import main
 from scenarios.expect import SWEEP_FIGURES
 from test_cli import scenario, write
+from test_run import ENDLESS, ctrl_c_to_the_group
 
 TORQUES = [f"{t} N*m" for t in range(20, 320, 20)]  # 15 values
 SPEEDS = ["5 m/s", "10 m/s", "15 m/s", "20 m/s"]  # 4 values: 60 cases
@@ -135,6 +136,19 @@ def test_a_bad_case_is_rejected_before_any_runs(case_file, tmp_path, capsys):
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "initial.speed" in err[0] and "fast" in err[0]
     assert not out.exists()
+
+
+def test_ctrl_c_to_the_whole_sweep_ends_it_without_running_the_queued_cases(tmp_path):
+    """The terminal's Ctrl-C reaches the sweep and its workers: the cases that run stop, and a worker starts no
+    case queued to it (it ran the next one to its end: here hours), so the command ends with exit 130."""
+    path = write(tmp_path, "endless.toml", ENDLESS)
+    cmd = [sys.executable, "-m", "scenarios", "sweep", str(path), "--grid", "input.torque=500 N*m,1000 N*m,1500 N*m",
+           "--out", str(tmp_path / "r.csv"), "--workers", "2"]
+    # (after 2 s the workers are running their cases, or still starting: either way they must stop)
+    code, err = ctrl_c_to_the_group(cmd, lambda proc: time.sleep(2.0))
+    assert code == 130
+    assert "Traceback" not in err, err
+    assert err.strip().splitlines()[-1] == "error: interrupted"
 
 
 def test_ctrl_c_in_a_case_ends_the_sweep_with_130(case_file, tmp_path, capsys, monkeypatch):
