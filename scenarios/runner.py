@@ -198,9 +198,9 @@ def worker_pool(workers: int) -> ProcessPoolExecutor:
 
     A Ctrl-C sent to the whole command (the terminal's process group) reaches
     every worker. One running a scenario stops it (:func:`in_worker`); one that
-    waits for work only notes it (it died printing a traceback). Either starts
-    no further task, so the command ends as soon as the running scenarios have
-    stopped, not after the tasks already queued to the workers.
+    waits for work only notes it (rather than dying with a traceback). Either
+    starts no further task, so the command ends as soon as the running
+    scenarios have stopped, not after the tasks already queued to the workers.
     """
     methods = multiprocessing.get_all_start_methods()
     context = multiprocessing.get_context("fork" if "fork" in methods else "spawn")
