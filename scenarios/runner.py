@@ -23,6 +23,7 @@ from pathlib import Path
 from typing import Any
 
 from tiremodel.errors import RunInterrupted, ScenarioError, SolverError, TireModelError
+from tiremodel.interrupts import clear_ctrl_c_latch, ctrl_c_latched, latch_ctrl_c, raise_and_latch
 
 __all__ = ["ScenarioRun", "find_scenarios", "in_worker", "report_stems", "run_file", "run_files", "worker_pool"]
 
@@ -204,38 +205,33 @@ def worker_pool(workers: int) -> ProcessPoolExecutor:
     """
     methods = multiprocessing.get_all_start_methods()
     context = multiprocessing.get_context("fork" if "fork" in methods else "spawn")
-    return ProcessPoolExecutor(max_workers=workers, mp_context=context, initializer=_between_tasks)
-
-
-_interrupted = False
-"""Whether Ctrl-C reached this worker process (then it starts no further task)."""
+    return ProcessPoolExecutor(max_workers=workers, mp_context=context, initializer=_worker_starts)
 
 
 def in_worker(fn: Callable[..., Any], *args: Any) -> Any:
-    """``fn(*args)`` in a worker of :func:`worker_pool`, with Python's own Ctrl-C handler while it runs.
+    """``fn(*args)`` in a worker of :func:`worker_pool`, Ctrl-C raising while it runs and latched.
 
-    Raises KeyboardInterrupt without running ``fn`` once a Ctrl-C has reached the worker.
+    Raises KeyboardInterrupt without running ``fn`` once a Ctrl-C has reached
+    the worker. The latch (:func:`tiremodel.interrupts.raise_and_latch`) keeps a
+    Ctrl-C that CasADi swallowed while the scenario was being set up (its
+    controller built): the engine's run then stops at its first check.
     """
-    global _interrupted
-    if _interrupted:
+    if ctrl_c_latched():
         raise KeyboardInterrupt
-    signal.signal(signal.SIGINT, signal.default_int_handler)
+    signal.signal(signal.SIGINT, raise_and_latch)
     try:
         return fn(*args)
-    except KeyboardInterrupt:
-        _interrupted = True
-        raise
     finally:
         _between_tasks()
 
 
+def _worker_starts() -> None:
+    clear_ctrl_c_latch()  # (a forked worker inherits the parent's latch)
+    _between_tasks()
+
+
 def _between_tasks() -> None:
-    signal.signal(signal.SIGINT, _note_interrupt)
-
-
-def _note_interrupt(signum: int, frame: Any) -> None:
-    global _interrupted
-    _interrupted = True
+    signal.signal(signal.SIGINT, latch_ctrl_c)
 
 
 def _in_order(files: Sequence[Path], report: Path | None, stems: dict[Path, str],

@@ -243,6 +243,19 @@ def test_ctrl_c_to_the_whole_command_ends_it_without_a_traceback_from_an_idle_wo
     assert err.strip().splitlines()[-1] == "error: interrupted after 1 of 2 scenarios"
 
 
+def test_a_worker_that_a_ctrl_c_reached_starts_no_further_task(monkeypatch):
+    from scenarios.runner import in_worker
+    from tiremodel import interrupts
+
+    ran = []
+    monkeypatch.setattr(interrupts, "_latched", False)
+    assert in_worker(ran.append, "first") is None and ran == ["first"]
+    monkeypatch.setattr(interrupts, "_latched", True)
+    with pytest.raises(KeyboardInterrupt):
+        in_worker(ran.append, "second")
+    assert ran == ["first"]
+
+
 def test_ctrl_c_in_a_scenario_ends_the_whole_run_with_130_and_reports_those_finished(tmp_path, capsys,
                                                                                      monkeypatch):
     """A run interrupted by Ctrl-C (RunInterrupted, what the engine raises) is not that scenario's error: the

@@ -92,6 +92,29 @@ def test_ctrl_c_inside_an_idas_call_ends_the_run_with_the_rows_so_far(monkeypatc
     assert signal.getsignal(signal.SIGINT) is signal.default_int_handler  # the run's own handler is gone
 
 
+def test_a_ctrl_c_swallowed_before_the_run_still_stops_it_under_the_latching_handler(monkeypatch):
+    """A worker of `tiremodel run` or `sweep` runs its task under tiremodel.interrupts.raise_and_latch. A Ctrl-C
+    landing inside a CasADi evaluation while the scenario is set up becomes that evaluation's failure, which the
+    set-up may take in its stride (in CI a worker building its MPC ran on, for what would have been hours); the
+    latch keeps it, and the run that follows stops at its first check, before any row."""
+    from tiremodel import interrupts
+
+    monkeypatch.setattr(interrupts, "_latched", False)
+    sim = _sim()
+    saved = signal.signal(signal.SIGINT, interrupts.raise_and_latch)
+    try:
+        try:
+            signal.getsignal(signal.SIGINT)(signal.SIGINT, None)  # what CasADi's signal check runs
+        except KeyboardInterrupt:
+            pass  # swallowed, as the evaluation's failure would be
+        with pytest.raises(RunInterrupted, match=r"^interrupted at t = 0 s$") as err:
+            sim.run(InitialState(speed=10.0), STEP_AT_0_05, t_end=0.1, dt_out=0.01)
+        assert signal.getsignal(signal.SIGINT) is interrupts.raise_and_latch  # the run's own handler is gone
+    finally:
+        signal.signal(signal.SIGINT, saved)
+    assert err.value.partial_result.t.size == 0
+
+
 def test_a_real_ctrl_c_during_a_closed_loop_stops_at_once_with_the_rows_so_far(default_sigint):
     """SIGINT raised by the controller at its sample at 0.05 s (in the run, as a user's Ctrl-C lands)."""
     sim = _sim()

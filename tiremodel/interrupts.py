@@ -8,6 +8,13 @@ while a long run's rows are being written would lose rows already computed.
 :class:`InterruptNote` installs a handler that only notes the signal; the work
 looks at the note where it can stop (the simulator at every stretch and
 segment), or finishes first (the command line's writes).
+
+Outside a note a Ctrl-C raises KeyboardInterrupt, and CasADi turns one raised
+inside its evaluations into that evaluation's failure, which a caller may take
+in its stride (a controller built while the Ctrl-C lands). Where that must not
+lose the Ctrl-C (a worker process of ``tiremodel run`` or ``sweep``),
+:func:`raise_and_latch` raises as Python's own handler does and latches the
+press too; a note entered after it starts pressed.
 """
 
 from __future__ import annotations
@@ -17,7 +24,37 @@ import threading
 from collections.abc import Callable
 from typing import Any
 
-__all__ = ["InterruptNote"]
+__all__ = ["InterruptNote", "clear_ctrl_c_latch", "ctrl_c_latched", "latch_ctrl_c", "raise_and_latch"]
+
+_latched = False
+
+
+def ctrl_c_latched() -> bool:
+    """Whether a Ctrl-C reached a latching handler (or a note) of this process."""
+    return _latched
+
+
+def clear_ctrl_c_latch() -> None:
+    """Forget a latched Ctrl-C (a new worker process: a forked one inherits its parent's latch)."""
+    global _latched
+    _latched = False
+
+
+def latch_ctrl_c(signum: int, frame: Any) -> None:
+    """A SIGINT handler that only latches the press (:func:`ctrl_c_latched`)."""
+    global _latched
+    _latched = True
+
+
+def raise_and_latch(signum: int, frame: Any) -> None:
+    """A SIGINT handler that raises KeyboardInterrupt, as Python's own does, and latches the press.
+
+    An :class:`InterruptNote` may replace it as it replaces Python's own, and
+    starts pressed if the latch is set: a KeyboardInterrupt swallowed before
+    the note (inside a CasADi evaluation) still stops the work.
+    """
+    latch_ctrl_c(signum, frame)
+    raise KeyboardInterrupt
 
 
 class InterruptNote:
@@ -34,7 +71,8 @@ class InterruptNote:
     Notes
     -----
     Only in the main thread (where Python runs signal handlers) and only over
-    Python's default handler; elsewhere the block runs as it would without
+    Python's default handler or :func:`raise_and_latch` (then pressed from the
+    start if its latch is set); elsewhere the block runs as it would without
     (:attr:`pressed` stays False). A note made inside another's block shares
     the outer note (a simulation run inside a controller of another run).
     """
@@ -54,7 +92,8 @@ class InterruptNote:
     def __enter__(self) -> InterruptNote:
         if threading.current_thread() is threading.main_thread():
             current = signal.getsignal(signal.SIGINT)
-            if current is signal.default_int_handler:
+            if current is signal.default_int_handler or current is raise_and_latch:
+                self._pressed = current is raise_and_latch and _latched
                 self._saved = signal.signal(signal.SIGINT, self._note)
             elif isinstance(getattr(current, "__self__", None), InterruptNote):
                 self._outer = current.__self__  # type: ignore[union-attr]
@@ -63,8 +102,9 @@ class InterruptNote:
     def _note(self, signum: int, frame: Any) -> None:
         first = not self._pressed
         self._pressed = True
+        latch_ctrl_c(signum, frame)
         if self.once:
-            signal.signal(signal.SIGINT, signal.default_int_handler)
+            signal.signal(signal.SIGINT, self._saved)
         if first and self.on_press is not None:
             self.on_press()
 
