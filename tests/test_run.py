@@ -225,8 +225,8 @@ def ctrl_c_to_the_group(cmd: list[str], ready: Any) -> tuple[int, str]:
 
 def test_ctrl_c_to_the_whole_command_ends_it_without_a_traceback_from_an_idle_worker(tmp_path):
     """The terminal's Ctrl-C reaches every process of the command's group. The worker running a scenario (one of
-    hours) stops it; the one that has finished its scenario and waits for work only notes it (it died printing a
-    multiprocessing traceback); the command exits 130 with its one line."""
+    hours) stops it; the one that has finished its scenario and waits for work only notes it (before, it died
+    printing a multiprocessing traceback); the command exits 130 with its one line."""
     d = tmp_path / "scn"
     d.mkdir()
     write(d, "a_long.toml", ENDLESS)

@@ -95,7 +95,7 @@ def test_ctrl_c_inside_an_idas_call_ends_the_run_with_the_rows_so_far(monkeypatc
 def test_a_ctrl_c_swallowed_before_the_run_still_stops_it_under_the_latching_handler(monkeypatch):
     """A worker of `tiremodel run` or `sweep` runs its task under tiremodel.interrupts.raise_and_latch. A Ctrl-C
     landing inside a CasADi evaluation while the scenario is set up becomes that evaluation's failure, which the
-    set-up may take in its stride (in CI a worker building its MPC ran on, for what would have been hours); the
+    set-up may take in its stride (the likeliest reading of a CI run whose worker ran on after a Ctrl-C); the
     latch keeps it, and the run that follows stops at its first check, before any row."""
     from tiremodel import interrupts
 
