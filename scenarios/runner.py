@@ -25,7 +25,7 @@ from typing import Any
 from tiremodel.errors import RunInterrupted, ScenarioError, SolverError, TireModelError
 from tiremodel.interrupts import clear_ctrl_c_latch, ctrl_c_latched, latch_ctrl_c, raise_and_latch
 
-__all__ = ["ScenarioRun", "find_scenarios", "in_worker", "report_stems", "run_file", "run_files", "worker_pool"]
+__all__ = ["ScenarioRun", "find_scenarios", "in_worker", "pooled", "report_stems", "run_file", "run_files"]
 
 EXIT_OK, EXIT_FAILED, EXIT_BAD_INPUT, EXIT_SOLVER = 0, 1, 2, 3
 
@@ -194,22 +194,32 @@ def _run_file(file: str, report: str | Path | None, stem: str, start: float) -> 
     return run
 
 
-def worker_pool(workers: int) -> ProcessPoolExecutor:
-    """Worker processes for scenarios (``run``, ``sweep``): fork where there is one, else spawn.
+def pooled(fn: Callable[..., Any], tasks: Sequence[tuple[Any, ...]],
+           workers: int) -> Iterator[tuple[tuple[Any, ...], Future[Any]]]:
+    """``fn(*task)`` for every task on ``workers`` worker processes; each task and its finished future, as they end.
 
-    A Ctrl-C sent to the whole command (the terminal's process group) reaches
-    every worker. One running a scenario stops it (:func:`in_worker`); one that
-    waits for work only notes it (rather than dying with a traceback). Either
-    starts no further task, so the command ends as soon as the running
-    scenarios have stopped, not after the tasks already queued to the workers.
+    Fork where there is one, else spawn. A Ctrl-C sent to the whole command
+    (the terminal's process group) reaches every worker: one running a task
+    stops it (:func:`in_worker`), one that waits for work only notes it
+    (rather than dying with a traceback), and either starts no further task;
+    the tasks not started are cancelled (on Ctrl-C here, or when the caller
+    stops early), so the command ends as soon as the running tasks have
+    stopped, not after the tasks already queued to the workers.
     """
     methods = multiprocessing.get_all_start_methods()
     context = multiprocessing.get_context("fork" if "fork" in methods else "spawn")
-    return ProcessPoolExecutor(max_workers=workers, mp_context=context, initializer=_worker_starts)
+    with ProcessPoolExecutor(max_workers=workers, mp_context=context, initializer=_worker_starts) as pool:
+        futures = {pool.submit(in_worker, fn, *task): task for task in tasks}
+        try:
+            for fut in as_completed(futures):
+                yield futures[fut], fut
+        except BaseException:
+            pool.shutdown(wait=True, cancel_futures=True)
+            raise
 
 
 def in_worker(fn: Callable[..., Any], *args: Any) -> Any:
-    """``fn(*args)`` in a worker of :func:`worker_pool`, Ctrl-C raising while it runs and latched.
+    """``fn(*args)`` in a worker of :func:`pooled`, Ctrl-C raising while it runs and latched.
 
     Raises KeyboardInterrupt without running ``fn`` once a Ctrl-C has reached
     the worker. The latch (:func:`tiremodel.interrupts.raise_and_latch`) keeps a
@@ -240,20 +250,12 @@ def _in_order(files: Sequence[Path], report: Path | None, stems: dict[Path, str]
         for f in files:
             yield run_file(f, report, stems[f])
         return
-    with worker_pool(min(workers, len(files))) as pool:
-        futures: dict[Future[ScenarioRun], Path] = {pool.submit(in_worker, run_file, f, report, stems[f]): f
-                                                    for f in files}
+    for (f, _, _), fut in pooled(run_file, [(f, report, stems[f]) for f in files], min(workers, len(files))):
         try:
-            for fut in as_completed(futures):
-                try:
-                    yield fut.result()
-                except Exception as exc:  # a worker died (out of memory, a crash in C): that scenario's error
-                    f = futures[fut]
-                    yield ScenarioRun(str(f), "error", EXIT_SOLVER, message=f"{f}: the worker process failed: "
-                                                                            f"{type(exc).__name__}: {exc}")
-        except BaseException:  # Ctrl-C (or the caller stopped early): the scenarios not started are not run
-            pool.shutdown(wait=True, cancel_futures=True)
-            raise
+            yield fut.result()
+        except Exception as exc:  # a worker died (out of memory, a crash in C): that scenario's error
+            yield ScenarioRun(str(f), "error", EXIT_SOLVER, message=f"{f}: the worker process failed: "
+                                                                    f"{type(exc).__name__}: {exc}")
 
 
 def run_files(files: Sequence[Path], *, workers: int | None = None, report: Path | None = None,

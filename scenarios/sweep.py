@@ -246,18 +246,10 @@ def _local(chunks: list[list[Case]], file: str, workers: int) -> Iterator[list[d
         for chunk in chunks:
             yield run_chunk(chunk, file)
         return
-    from concurrent.futures import as_completed
+    from .runner import pooled
 
-    from .runner import in_worker, worker_pool
-
-    with worker_pool(workers) as pool:
-        futures = [pool.submit(in_worker, run_chunk, chunk, file) for chunk in chunks]
-        try:
-            for fut in as_completed(futures):
-                yield fut.result()
-        except BaseException:  # Ctrl-C: the chunks not started are not run
-            pool.shutdown(wait=True, cancel_futures=True)
-            raise
+    for _, fut in pooled(run_chunk, [(chunk, file) for chunk in chunks], workers):
+        yield fut.result()
 
 
 def _dask(chunks: list[list[Case]], file: str, address: str) -> Iterator[list[dict[str, Any]]]:

@@ -63,8 +63,8 @@ class InterruptNote:
     Parameters
     ----------
     once : bool
-        After the first Ctrl-C Python's own handler is back, so that a second
-        one raises KeyboardInterrupt at once (to abandon what is finishing).
+        After the first Ctrl-C the handler the note replaced is back, so that
+        a second one raises KeyboardInterrupt at once (to abandon what is finishing).
     on_press : callable, optional
         Called (from the signal handler) at the first Ctrl-C.
 
