@@ -19,6 +19,7 @@ from typing import TYPE_CHECKING, Any
 from tiremodel.errors import ParameterError, ScenarioError, spell, suggest
 from tiremodel.options import FrictionModel
 from tiremodel.parameters import IgnoredParameterWarning, TireParameters
+from tiremodel.profiles import PLAUSIBLE as ENGINE_PLAUSIBLE
 from tiremodel.profiles import Basis, Profile, ProfileInterpolation
 from tiremodel.scenario import Scenario, read_section
 from tiremodel.units import Kind, to_si, vector_to_si
@@ -67,6 +68,22 @@ def _plausible(scn: Scenario, data: Mapping[str, Any]) -> None:
             given = f"{value:.6g} {unit}" if isinstance(raw, (int, float)) else f"{spell(raw)} = {value:.6g} {unit}"
             raise ScenarioError(f"{key}: {given} is outside the plausible range [{lo:g}, {hi:g}] {unit}; check its "
                                 "value and unit", scn.file, key)
+    # the inputs, against the engine's own bounds (which would refuse them naming the channel, not the key)
+    place = "rig" if "rig" in data else "vehicle"
+    keys = {"T": ("input.torque", "N*m"), "N": (f"{place}.normal_force", "N"), "mu_s": ("input.mu_static", ""),
+            "mu_k": ("input.mu_kinetic", ""), "V_x": ("rig.speed", "m/s"), "Omega": ("rig.wheel_speed", "rad/s")}
+    for ch, prof in scn.inputs.items():
+        bound = ENGINE_PLAUSIBLE.get(ch)
+        worst = max(range(len(prof.values)), key=lambda i: abs(prof.values[i]))
+        if bound is None or ch not in keys or abs(prof.values[worst]) <= bound:
+            continue
+        key, unit = keys[ch]
+        at = "" if len(prof.values) == 1 else (
+            f" (at {'x' if prof.basis is Basis.DISTANCE else 't'} = {prof.breakpoints[worst]:g} "
+            f"{'m' if prof.basis is Basis.DISTANCE else 's'})")
+        raise ScenarioError(f"{key}: {prof.values[worst]:.6g}{' ' + unit if unit else ''}{at} is outside the plausible "
+                            f"range [{-bound:g}, {bound:g}]{' ' + unit if unit else ''}; check its value and unit",
+                            scn.file, key)
 
 
 def load_scenario(path: str | Path) -> Scenario:

@@ -342,6 +342,16 @@ BAD_INPUTS: list[tuple[str, Any, list[str]]] = [
     ("radius-3-km", _bad(tire={"tire_radius": "3 km"}), ["tire.tire_radius", "3 km", "plausible"]),
     ("speed-1e300", _bad(initial={"speed": 1e300}), ["initial.speed", "plausible"]),
     ("wheel-inertia-1e-300", _bad(vehicle={"wheel_inertia": 1e-300}), ["vehicle.wheel_inertia", "plausible"]),
+    # an input profile beyond the engine's bounds names its key, value and breakpoint (it named the channel)
+    ("torque-1e300", _bad(input={"torque": 1e300}), ["input.torque: 1e+300 N*m is outside the plausible range"]),
+    ("torque-profile-1e9", _bad(input={"torque": {"t": [0, 1, 2], "value": [0, 1e9, 0]}}),
+     ["input.torque: 1e+09 N*m (at t = 1 s)", "plausible"]),
+    ("normal-force-1e300", _bad(vehicle={"normal_force": "1e300 N"}), ["vehicle.normal_force: 1e+300 N", "plausible"]),
+    ("mu-kinetic-over-distance-1e6", _bad(tire={"friction_model": "Physical signal friction coefficients",
+                                                "static_friction_coefficient": None,
+                                                "kinetic_friction_coefficient": None},
+                                          input={"mu_static": 0.9, "mu_kinetic": {"x": [0, 5], "value": [0.5, 1e6]}}),
+     ["input.mu_kinetic: 1e+06 (at x = 5 m) is outside the plausible range [-1000, 1000];"]),
     ("not-utf8", 'name = "caf\xe9"\n'.encode("latin-1"), ["not UTF-8"]),
     # issue 10: a wrong unit, of any kind and anywhere, names its key and the unit
     *WRONG_UNITS,

@@ -67,7 +67,7 @@ from .machine import EventLog, ModeMachine
 from .modes import BrakeState, TireMode, Transition, public_mode
 from .parameters import TireParameters
 from .plants import NO_BREAK, PlantModel
-from .profiles import Basis, Profile
+from .profiles import PLAUSIBLE, Basis, Profile
 from .results import EXTRA_COLUMNS, RESULT_COLUMNS, SimulationResult
 
 __all__ = ["SolverOptions", "InitialState", "HybridSimulator", "public_mode", "PLAUSIBLE"]
@@ -88,15 +88,6 @@ MAX_RETRY_DEPTH = 8
 Controller = Callable[[float, dict[str, float]], float]
 """A sampled controller: (t [s], measurement) -> axle torque demand [N*m], held until the next sample."""
 
-PLAUSIBLE = {
-    "T": 1e6,  # N*m: a hundred times a truck's wheel torque
-    "N": 1e7,  # N: a thousand tonnes on one wheel
-    "V_x": 1e3,  # m/s: three times the speed of sound
-    "Omega": 1e4,  # rad/s: about 95 000 rpm
-    "mu_s": 1e3,
-    "mu_k": 1e3,
-}
-"""Largest magnitude of each input and initial speed the engine accepts (SI); beyond it a run is refused."""
 
 
 @dataclass(frozen=True)

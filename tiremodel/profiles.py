@@ -23,7 +23,7 @@ from typing import TYPE_CHECKING, Any
 if TYPE_CHECKING:
     import casadi as ca
 
-__all__ = ["Basis", "ProfileInterpolation", "Profile"]
+__all__ = ["Basis", "ProfileInterpolation", "Profile", "PLAUSIBLE"]
 
 
 class Basis(enum.Enum):
@@ -31,6 +31,17 @@ class Basis(enum.Enum):
 
     TIME = "t"
     DISTANCE = "x"
+
+
+PLAUSIBLE = {
+    "T": 1e6,  # N*m: a hundred times a truck's wheel torque
+    "N": 1e7,  # N: a thousand tonnes on one wheel
+    "V_x": 1e3,  # m/s: three times the speed of sound
+    "Omega": 1e4,  # rad/s: about 95 000 rpm
+    "mu_s": 1e3,
+    "mu_k": 1e3,
+}
+"""Largest magnitude of each input and initial speed the engine accepts (SI); beyond it a run is refused."""
 
 
 class ProfileInterpolation(enum.Enum):
