@@ -143,9 +143,12 @@ def build_controller(scn: Scenario) -> tuple[Any, Any, float, str]:
     plant_tire = Tire(scn.tire)
     # the estimating controller's model has the belief for its friction: a physical-signal tire
     own = plant_tire if road is Road.KNOWN else Tire(replace(scn.tire, friction_model=FrictionModel.SIGNAL))
+    # the vehicle as the controller knows it: its own parameters, never the road's grade (control.md: not even the
+    # oracle, which is handed mu_s, mu_k and N); on a slope the grade's force is what its model does not explain
+    vehicle = replace(scn.vehicle, grade=0.0)
     sample_time = cfg.get("sample_time", 0.01)
     try:
-        observer = SlipObserver(own, scn.vehicle, spec, sample_time)
+        observer = SlipObserver(own, vehicle, spec, sample_time)
         estimator = None if road is Road.KNOWN else FrictionEstimator(
             observer, EstimatorConfig(prior, probe_interval=cfg.get("probe_interval", 0.5)))
         if ctype == "mpc":
@@ -160,7 +163,7 @@ def build_controller(scn: Scenario) -> tuple[Any, Any, float, str]:
                 qp_retry=cfg.get("qp_retry", "ipm"), max_warm_iterations=cfg.get("max_warm_iterations", MPCConfig.max_warm_iterations),
             )
             implementation = Implementation.parse(cfg.get("implementation", Implementation.PYTHON.value))
-            ctl: Any = TractionMPC(own, scn.vehicle, config)
+            ctl: Any = TractionMPC(own, vehicle, config)
             design = f"MPC: horizon {config.horizon}, sample {sample_time * 1e3:g} ms, " \
                      f"traction margin {config.traction_margin:g}, QP {config.qp_solver}" \
                      f"{', retry ' + config.cold_solver if config.cold_solver != config.qp_solver else ''} (at most " \

@@ -90,6 +90,18 @@ class Sensors:
             return 0.0
         return float(prof.value(x if prof.basis is Basis.DISTANCE else t))
 
+    def _road(self, t: float, plant: Mapping[str, float]) -> dict[str, float]:
+        """The true road for the oracle: N, and mu_s and mu_k as the plant's tire has them at this instant.
+
+        The tire's own coefficients (fixed, or the table at the current slip),
+        or the physical signals with the tire's corrections (negative to 0,
+        mu_k capped at mu_s).
+        """
+        x = plant.get("x", 0.0)
+        S = self.tire.slip(plant["V_x"], plant.get("Omega_t", plant["Omega"]))[0]
+        mu_s, mu_k, _ = self.tire.friction_coefficients(S, [self._input("mu_s", t, x), self._input("mu_k", t, x)])
+        return {"N": self._input("N", t, x), "mu_s": float(mu_s), "mu_k": float(mu_k)}
+
     def acceleration(self, t: float, plant: Mapping[str, float]) -> float:
         """dV_x/dt of the hub [m/s^2] at this instant: the plant's own (:meth:`HybridSimulator.measure`)."""
         return float(plant["a_x"])
@@ -100,8 +112,7 @@ class Sensors:
         x = plant.get("x", 0.0)
         extra: dict[str, Any] = {}
         if self.road is Road.KNOWN:
-            extra = {"N": self._input("N", t, x), "mu_s": self._input("mu_s", t, x),
-                     "mu_k": self._input("mu_k", t, x)}
+            extra = self._road(t, plant)
         return Measurement(
             t=t, Omega=plant["Omega"] + float(noise[0]), V_x=plant["V_x"] + float(noise[1]),
             a_x=self.acceleration(t, plant) + float(noise[2]), demand=self._input("T", t, x), **extra,
