@@ -278,6 +278,7 @@ def _summary(scn: Scenario, controller: Any, loop: Any, design: Any, sample_time
     summary["design"] = design
     summary["sample_time_s"] = sample_time
     summary["road"] = Road.KNOWN.value if loop.known_road else Road.ESTIMATED.value
+    summary["oracle_bound"] = loop.known_road  # control.md: a figure with the road handed over is the oracle's
     if not loop.known_road and loop.beliefs:
         last = loop.beliefs[-1][1]
         summary["belief"] = {"mu_s_est": last.mu_s, "mu_k_est": last.mu_k, "mu_s_lower": last.lo,

@@ -227,13 +227,14 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
             err.args = (f"{err} (results up to t = {partial.t[-1]:.6g} s written to {', '.join(written)})",)
         raise
     result, summary = outcome.result, outcome.summary
+    print_notes(outcome.notes[len(scn.warnings):])  # (the scenario's own were printed before the run)
     with _finishing(out) as finishing:
         written = _write_results(result, out, events, summary)
         if args.plot:
             from .figures import plot_result
 
             demand = scn.inputs["T"].value(result.t) if "T" in scn.inputs else None
-            plot_result(result, args.plot, title=scn.name, tire_radius=scn.tire.tire_radius, demand=demand,
+            plot_result(result, args.plot, title=outcome.title, tire_radius=scn.tire.tire_radius, demand=demand,
                         slip=scn.tire.slip_friction_parameterization.value.lower())
             written.append(str(args.plot))
     if finishing.pressed:
@@ -242,7 +243,7 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
     if summary is not None:
         _print_controller(summary, controller_summary_path(out))
     fig = measure(result)
-    print(f"{scn.name}: {len(result)} rows to {out}, {len(result.mode_changes)} mode changes, "
+    print(f"{outcome.title}: {len(result)} rows to {out}, {len(result.mode_changes)} mode changes, "
           f"final V_x {fig['final_speed']:.6g} m/s, distance {fig['distance']:.6g} m, "
           f"max |S| {fig['max_abs_slip']:.4g} ({result.stats.get('wall_time_s', 0.0) * 1e3:.1f} ms)")
     return EXIT_OK

@@ -97,6 +97,8 @@ _SWEEP = (
            "mpc.braking.BrakingProblem.solve"),
     Column("solve_time", "s", "IPOPT's time over every grid", "mpc.braking.BrakingProblem.solve"),
     Column("wall_time", "s", "the case's wall time in its worker", "scenarios.sweep.case_row"),
+    Column("road", "-", "what a controller was told of the road: estimated, or known (the oracle's bound, labelled "
+           "so); empty without a controller", "scenarios.sweep.case_row"),
     Column("message", "-", "the error of a case with status error, or its failed bounds",
            "scenarios.sweep.case_row"),
 )

@@ -34,7 +34,12 @@ from .expect import measure, parse_expectations
 if TYPE_CHECKING:
     from tiremodel.results import SimulationResult
 
-__all__ = ["OPEN_LOOP_KEYS", "RunKind", "Outcome", "controller_keys", "kind_of", "run_scenario", "validate"]
+__all__ = ["OPEN_LOOP_KEYS", "ORACLE_LABEL", "RunKind", "Outcome", "controller_keys", "kind_of", "run_scenario",
+           "validate"]
+
+ORACLE_LABEL = "oracle bound: the road handed to the controller"
+"""What every line, table, figure and row of a run with ``[controller] road = "known"`` is labelled with
+(control.md: the upper bound a design can reach, for comparison only; every headline figure is an estimated one)."""
 
 QP_SOLVERS = ("qrqp", "osqp", "qpoases", "highs", "proxqp", "daqp", "clarabel", "hpipm", "superscs")
 """CasADi's freely available QP plugins: those of them this CasADi has are offered when ``qp_solver`` names an
@@ -82,6 +87,16 @@ class Outcome:
     plan: SimulationResult | None = None
     solution: Any = None
     notes: tuple[str, ...] = ()
+
+    @property
+    def oracle(self) -> bool:
+        """Whether the controller was handed the road (``road = "known"``): its figures are an oracle's bound."""
+        return bool(self.summary and self.summary.get("oracle_bound"))
+
+    @property
+    def title(self) -> str:
+        """The scenario's name as every output shows it: with :data:`ORACLE_LABEL` for an oracle's run."""
+        return f"{self.scenario.name} [{ORACLE_LABEL}]" if self.oracle else self.scenario.name
 
 
 def kind_of(scn: Scenario, *, optimize: bool = True) -> RunKind:
@@ -171,6 +186,18 @@ def hybrid_figures(result: SimulationResult) -> dict[str, float | None]:
             "final_speed_m_s": fig["final_speed"]}
 
 
+def failure_notes(scn: Scenario, summary: Mapping[str, Any] | None) -> list[str]:
+    """A warning when the controller's solver failed at some samples (the run goes on, on its fallback torque)."""
+    n = int((summary or {}).get("failures") or 0)
+    if not n:
+        return []
+    assert summary is not None
+    first = (summary.get("failure_log") or [{}])[0]
+    return [f"{scn.file}: the controller's solver failed at {n} of {summary.get('steps')} samples (the first at t = "
+            f"{first.get('t', float('nan')):.6g} s: {first.get('status', 'no status')}); at each the controller "
+            f"applied its fallback torque"]
+
+
 def run_scenario(scn: Scenario, *, optimize: bool = True, warm_start: Any = None) -> Outcome:
     """Run a scenario as its sections say (the module's docstring); the one place that chooses how.
 
@@ -207,6 +234,7 @@ def run_scenario(scn: Scenario, *, optimize: bool = True, warm_start: Any = None
         from mpc.closed_loop import simulate_closed_loop
 
         result, loop_summary = simulate_closed_loop(scn)
+        notes.extend(failure_notes(scn, loop_summary))
         return Outcome(scn, kind, result, loop_summary, notes=tuple(notes))
     from tiremodel.runner import simulate
 

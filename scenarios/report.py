@@ -65,7 +65,7 @@ def write_junit(runs: Sequence[ScenarioRun], path: Path) -> None:
             node = ET.SubElement(case, "error", message=run.message, type=kind)
             node.text = run.message
         if run.checks and run.status != "error":
-            ET.SubElement(case, "system-out").text = "\n".join(run.checks)
+            ET.SubElement(case, "system-out").text = "\n".join([run.name, *run.checks])
     root = ET.Element("testsuites")
     root.append(suite)
     tree = ET.ElementTree(root)

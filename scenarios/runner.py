@@ -164,7 +164,7 @@ def _run_file(file: str, report: str | Path | None, stem: str, start: float) -> 
         code = EXIT_SOLVER if isinstance(err, SolverError) else EXIT_BAD_INPUT
         return ScenarioRun(file, "error", code, message=msg, seconds=time.perf_counter() - start)
     ok, checks = check_expectations(outcome.result, scn.expect, scn.file)
-    run = ScenarioRun(file, "pass" if ok else "fail", EXIT_OK if ok else EXIT_FAILED, name=scn.name,
+    run = ScenarioRun(file, "pass" if ok else "fail", EXIT_OK if ok else EXIT_FAILED, name=outcome.title,
                       description=str(scn.data.get("description", "")).strip(), kind=outcome.kind.value,
                       checks=checks if scn.expect else ["no [expect]"], figures=_finite(measure(outcome.result)),
                       summary=_finite(outcome.summary), notes=list(outcome.notes), detail=_detail(outcome.summary))
@@ -181,11 +181,11 @@ def _run_file(file: str, report: str | Path | None, stem: str, start: float) -> 
         if outcome.kind is RunKind.OPTIMAL_CONTROL and outcome.plan is not None:
             outcome.plan.write_csv(Path(f"{base}.plan.csv"))
             run.outputs["plan"] = f"{rel}.plan.csv"
-            plot_plan(outcome.plan, outcome.result, Path(f"{base}.png"), title=scn.name,
+            plot_plan(outcome.plan, outcome.result, Path(f"{base}.png"), title=outcome.title,
                       ideal_distance=(outcome.summary or {}).get("ideal_distance_m"), slip=slip)
         else:
             demand = scn.inputs["T"].value(outcome.result.t) if "T" in scn.inputs else None
-            plot_result(outcome.result, Path(f"{base}.png"), title=scn.name, tire_radius=scn.tire.tire_radius,
+            plot_result(outcome.result, Path(f"{base}.png"), title=outcome.title, tire_radius=scn.tire.tire_radius,
                         demand=demand, slip=slip)
         if run.summary is not None:
             Path(f"{base}.summary.json").write_text(json.dumps(run.summary, indent=2, default=str) + "\n")

@@ -36,7 +36,7 @@ from tiremodel.errors import ParameterError, RunInterrupted, ScenarioError, Tire
 from tiremodel.scenario import Scenario
 from tiremodel.units import Kind, to_si
 
-from .dispatch import RunKind, kind_of, run_scenario, validate
+from .dispatch import ORACLE_LABEL, RunKind, kind_of, run_scenario, validate
 from .expect import SWEEP_FIGURES, check_expectations, measure
 from .format import parse_scenario, with_override
 from .grid import KINETIC, STATIC, Axis, case_name, follows_static, serpentine, settings
@@ -45,7 +45,7 @@ __all__ = ["CASE_COLUMNS", "Case", "SweepPlan", "plan_sweep", "run_sweep", "read
 
 CASE_COLUMNS = ("status", *SWEEP_FIGURES, "v0", "mu_s", "mu_k", "plan_stopping_distance", "plan_stopping_time",
                 "ideal_distance", "locked_wheel_distance", "over_ideal_percent", "ipopt_iterations", "solve_time",
-                "wall_time", "message")
+                "wall_time", "road", "message")
 """The columns of RESULTS.csv after ``case`` and one column per grid key (units in :mod:`scenarios.columns`)."""
 
 MAX_CHUNK = 4
@@ -156,6 +156,8 @@ def case_row(case: Case, file: str, warm: Any = None) -> tuple[dict[str, Any], A
         row.update({name: fig[name] for name in SWEEP_FIGURES})
         row.update(status="pass" if ok else "fail", message="; ".join(line for line in lines if "FAIL" in line))
         s = outcome.summary
+        if outcome.kind is RunKind.CLOSED_LOOP and s is not None:
+            row["road"] = f"known ({ORACLE_LABEL})" if outcome.oracle else s.get("road", "")
         if outcome.kind is RunKind.OPTIMAL_CONTROL and s is not None:
             solution = outcome.solution
             ideal = s["ideal_distance_m"]

@@ -3,6 +3,7 @@ exit codes with failures and bad files mixed in, and pytest collecting scenario 
 
 from __future__ import annotations
 
+import csv
 import json
 import os
 import re
@@ -18,7 +19,7 @@ import pytest
 from scenarios.cli import main
 from scenarios.library import library_path, shipped_scenarios
 from scenarios.runner import report_stems
-from test_cli import scenario, write
+from test_cli import merged, scenario, write
 
 ROOT = Path(__file__).resolve().parents[1]
 A = 200.0 / (0.3 * 400.0 + 1.2 / 0.3)  # the base scenario's acceleration in traction, 1.6129 m/s^2
@@ -285,3 +286,58 @@ def test_ctrl_c_in_a_scenario_ends_the_whole_run_with_130_and_reports_those_fini
     assert last == f"error: interrupted after 1 of 3 scenarios; theirs written to {report / 'index.html'}, {junit}"
     assert [r["name"] for r in json.loads((report / "report.json").read_text())] == ["first"]
     assert [c.get("name") for c in ET.parse(junit).iter("testcase")] == ["0.toml"]
+
+
+ORACLE = scenario(name="oracle launch", input={"torque": "600 N*m"}, simulation={"stop_time": "0.5 s"},
+                  controller={"type": "pi", "sample_time": "10 ms", "road": "known"},
+                  expect={"final_mode": "traction"})
+"""A PI controller handed the road: every figure of its run is the oracle's bound (control.md)."""
+
+
+def test_a_run_with_the_road_known_is_labelled_the_oracle_bound_everywhere(tmp_path, capsys):
+    from scenarios.dispatch import ORACLE_LABEL
+
+    d = tmp_path / "scn"
+    d.mkdir()
+    write(d, "oracle.toml", ORACLE)
+    write(d, "estimated.toml", merged(ORACLE, name="estimating launch", controller={"road": "estimated"}))
+    report, junit = tmp_path / "report", tmp_path / "junit.xml"
+    assert main(["run", str(d), "--workers", "1", "--report", str(report), "--junit", str(junit)]) == 0
+    out = capsys.readouterr().out
+    label = f"[{ORACLE_LABEL}]"
+    assert [line.startswith(f"PASS oracle launch {label} (") for line in _lines(out, "PASS")] == [False, True]
+    assert label not in _lines(out, "PASS")[0]
+    rows = {Path(r["file"]).name: r for r in json.loads((report / "report.json").read_text())}
+    assert rows["oracle.toml"]["name"] == f"oracle launch {label}"
+    assert rows["oracle.toml"]["summary"]["oracle_bound"] is True
+    assert rows["estimated.toml"]["summary"]["oracle_bound"] is False
+    html = (report / "index.html").read_text()
+    assert html.count(ORACLE_LABEL) >= 2  # the table's row and the scenario's heading
+    cases = {c.get("name"): c for c in ET.parse(junit).getroot().iter("testcase")}
+    assert label in cases["oracle.toml"].find("system-out").text
+    assert label not in cases["estimated.toml"].find("system-out").text
+
+    code = main(["simulate", str(d / "oracle.toml"), "--out", str(tmp_path / "r.csv")])
+    assert code == 0
+    assert f"oracle launch {label}: " in capsys.readouterr().out
+
+    results = tmp_path / "sweep.csv"
+    assert main(["sweep", str(d / "estimated.toml"), "--grid", "controller.road=estimated,known", "--out",
+                 str(results), "--workers", "1"]) == 0
+    with open(results, newline="") as fh:
+        roads = [row["road"] for row in csv.DictReader(fh)]
+    assert roads == ["estimated", f"known ({ORACLE_LABEL})"]
+
+
+def test_a_controller_whose_solver_fails_is_warned_of_with_its_first_failure(tmp_path, capsys):
+    # one QP iteration allowed: no sample's QP converges, the controller holds its fallback throughout
+    data = scenario(name="starved", input={"torque": "600 N*m"}, simulation={"stop_time": "0.1 s"},
+                    controller={"type": "mpc", "sample_time": "10 ms", "max_qp_iterations": 1})
+    path = write(tmp_path, "starved.toml", data)
+    assert main(["simulate", str(path), "--out", str(tmp_path / "r.csv")]) == 0
+    captured = capsys.readouterr()
+    warnings = [line for line in captured.err.splitlines() if line.startswith("warning: ")]
+    assert len(warnings) == 1, captured.err
+    assert re.fullmatch(rf"warning: {re.escape(str(path))}: the controller's solver failed at 10 of 10 samples \(the "
+                        r"first at t = 0 s: .+\); at each the controller applied its fallback torque", warnings[0])
+    assert "10 failures" in captured.out
