@@ -233,8 +233,9 @@ class EstimatorConfig:
         require(self, ("probe_interval",), positive, "must be > 0 [s]")
         require(self, ("probe_step", "prior_step", "resolution"), lambda v: 0 < v < 1, "must be in (0, 1)")
         require(self, ("max_static_ratio",), lambda v: v > 1, "must be > 1")
-        if not self.max_mu > self.prior.mu_static:
-            raise ParameterError("max_mu", self.max_mu, "must be above initial_mu_static")
+        if not self.max_mu > self.prior.mu_static:  # (a scenario sets the prior, not the cap: name the prior)
+            raise ParameterError("initial_mu_static", self.prior.mu_static,
+                                 f"must be below {self.max_mu:g}, the largest coefficient the belief may reach")
 
 
 @dataclass(frozen=True)

@@ -15,6 +15,7 @@ from dataclasses import dataclass
 from typing import Any
 
 from tiremodel.errors import ParameterError, ScenarioError, nonnegative, require
+from tiremodel.profiles import PLAUSIBLE
 from tiremodel.units import Kind, to_si
 
 __all__ = ["CONTROLLER_KEYS", "OPTIMAL_CONTROL_KEYS", "ROAD_KEYS", "BeliefPrior", "MeasurementSpec", "Road",
@@ -80,6 +81,11 @@ def parse_road(cfg: Mapping[str, Any], file: str) -> tuple[Road, BeliefPrior]:
     return road, prior
 
 
+NOISE_BOUNDS = {"wheel_speed_noise": (PLAUSIBLE["Omega"], "rad/s"), "vehicle_speed_noise": (PLAUSIBLE["V_x"], "m/s"),
+                "acceleration_noise": (1e4, "m/s^2")}
+"""The largest standard deviation of each sensor's noise [SI]: the engine's largest speeds, a thousand g."""
+
+
 @dataclass(frozen=True)
 class MeasurementSpec:
     """The ``[measurement]`` section: white Gaussian noise, one draw per sample.
@@ -104,6 +110,10 @@ class MeasurementSpec:
     def __post_init__(self) -> None:
         require(self, ("wheel_speed_noise", "vehicle_speed_noise", "acceleration_noise"), nonnegative,
                 "must be >= 0 (a standard deviation)")
+        for key, (bound, unit) in NOISE_BOUNDS.items():
+            if getattr(self, key) > bound:
+                raise ParameterError(key, getattr(self, key), f"is beyond the plausible range [0, {bound:g}] {unit} of a "
+                                                               "sensor's noise; check its value and unit")
         if isinstance(self.seed, bool) or not isinstance(self.seed, int) or self.seed < 0:
             raise ParameterError("seed", self.seed, "must be a whole number >= 0")
 
@@ -130,9 +140,10 @@ def parse_measurement(section: Mapping[str, Any], file: str) -> MeasurementSpec:
     for key, raw in section.items():
         dotted = f"measurement.{key}"
         if key == "seed":
-            if isinstance(raw, bool) or not isinstance(raw, int) or raw < 0:
+            whole = isinstance(raw, int) or (isinstance(raw, float) and raw.is_integer())  # 1.0 is whole
+            if isinstance(raw, bool) or not whole or raw < 0:
                 raise ScenarioError(f"{dotted}: {raw!r} must be a whole number >= 0", file, dotted)
-            values[key] = raw
+            values[key] = int(raw)
             continue
         kind = _MEASUREMENT_KINDS.get(key)
         if kind is None:

@@ -13,7 +13,7 @@ from mpc.estimator import EstimatorConfig, FrictionEstimator, ObservedState, Sli
 from mpc.measurement import BeliefPrior, MeasurementSpec, Road, Sensors, parse_measurement
 from tiremodel import Tire
 from scenarios.cli import main
-from tiremodel.errors import ParameterError, ScenarioError
+from tiremodel.errors import ParameterError
 from tiremodel.runner import build_simulator, simulate
 from scenarios.format import parse_scenario
 
@@ -48,6 +48,11 @@ BAD = [
     ("measurement", "seed", True, "measurement.seed"),
     ("measurement", "seed", -1, "measurement.seed"),
     ("measurement", "noise", 0.1, "measurement.noise"),
+    # beyond any sensor (it overflowed the noise draws, silently)
+    ("measurement", "wheel_speed_noise", "1.7e308 rad/s", "measurement.wheel_speed_noise: '1.7e308 rad/s' is beyond"),
+    ("measurement", "acceleration_noise", "1e5 m/s^2", "measurement.acceleration_noise"),
+    # the belief's ceiling: the error names the key the file has (it named an internal max_mu)
+    ("controller", "initial_mu_static", 1.5, "controller.initial_mu_static: 1.5 must be below 1.5"),
 ]
 
 
@@ -70,8 +75,8 @@ def test_measurement_spec_rules():
     assert not MeasurementSpec().noisy and MeasurementSpec(acceleration_noise=0.1).noisy
     with pytest.raises(ParameterError):
         MeasurementSpec(wheel_speed_noise=-1.0)
-    with pytest.raises(ScenarioError, match="measurement.seed"):
-        parse_measurement({"seed": 2.0}, "f.toml")
+    assert parse_measurement({"seed": 2.0}, "f.toml").seed == 2  # a whole number, written as a float
+    assert type(parse_measurement({"seed": 2.0}, "f.toml").seed) is int
     assert parse_measurement({"wheel_speed_noise": "1 rpm"}, "f").wheel_speed_noise == pytest.approx(2 * np.pi / 60)
     assert Road.parse(" Known ") is Road.KNOWN
     with pytest.raises(ParameterError):
