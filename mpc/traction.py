@@ -65,7 +65,11 @@ class MPCConfig:
     traction_margin : float
         Fraction of the static limit the controller may ask of the road, in (0, 1].
     torque_rate_limit : float or None
-        Largest |dT/dt| [N*m/s]; None for no limit.
+        Largest |dT/dt| [N*m/s] of the torques the QP plans (from the last
+        torque applied); None for no limit. It bounds the plan, not safety:
+        a recovery from a slip beyond the traction band, and the torque's
+        bounds when they fall (the driver's demand lifting off, a lower
+        belief of the road after a breakaway), are followed at once.
     widths : SmoothingWidths
         Of the prediction model's friction law.
     qp_solver : str
