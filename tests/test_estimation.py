@@ -11,7 +11,7 @@ import pytest
 from mpc.closed_loop import simulate_closed_loop
 from mpc.estimator import EstimatorConfig, FrictionEstimator, ObservedState, SlipObserver
 from mpc.measurement import BeliefPrior, MeasurementSpec, Road, Sensors, parse_measurement
-from tiremodel import Tire
+from tiremodel import Profile, Tire
 from scenarios.cli import main
 from tiremodel.errors import ParameterError
 from tiremodel.runner import build_simulator, simulate
@@ -246,3 +246,46 @@ def test_mpc_recovery_torque_closes_the_slip_in_one_sample(v_s):
     F = np.sign(v_s) * 0.7 * N
     K = 1 / veh.mass + tire.params.tire_radius**2 / veh.wheel_inertia
     assert v_s + 0.01 * K * (float(car.traction_force_required(V, T, N)) - F) == pytest.approx(0.0, abs=1e-9)
+
+
+@pytest.mark.parametrize("name", ["traction/launch_snow_mpc_high.toml", "traction/launch_snow_pi.toml"])
+def test_no_estimating_controller_is_told_the_grade(name):
+    # control.md: the vehicle's own parameters, never the grade: the same sensor readings give the same torques
+    # on any slope (the MPC learnt mu_k*cos(angle) on a 10 % grade, which its sensors cannot tell from the
+    # slope's force). (The oracle is handed the true N, m*g*cos(angle), and no grade either.)
+    from mpc.closed_loop import build_controller
+
+    def torques(grade: float) -> list[float]:
+        d = _data(name)
+        d["vehicle"]["grade"] = grade
+        loop = build_controller(parse_scenario(d, name))[0]
+        out = []
+        for k in range(12):  # rolling away from rest at 1 m/s^2, the same readings whatever the slope
+            V = 0.01 * k
+            out.append(loop(0.01 * k, {"Omega": V / 0.31, "V_x": V, "x": 0.5 * V * 0.01 * k, "a_x": 1.0, "N": 3900.0,
+                                       "T": 500.0}))
+        return out
+
+    flat = torques(0.0)
+    assert torques(0.1) == flat
+    assert torques(-0.1) == flat
+
+
+@pytest.mark.parametrize("model, mu_k", [
+    ({}, 0.7),  # fixed: the tire's own coefficients are the road
+    ({"friction_model": "Table lookup kinetic friction coefficient", "slip_vector": [0.0, 0.1, 1.0],
+      "kinetic_friction_coefficient_vector": [0.1, 0.8, 0.6]}, 0.8 + (0.6 - 0.8) * (0.2 - 0.1) / 0.9),
+])
+def test_the_oracle_is_handed_the_road_the_tire_has(model, mu_k):
+    # it was handed 0 and 0 unless the road came as physical signals: the PI oracle dumped its brake to nothing
+    from tiremodel.parameters import TireParameters
+    from tiremodel.plants import VehicleParameters
+
+    params = TireParameters.from_mapping({"static_friction_coefficient": 0.9, "kinetic_friction_coefficient": 0.7,
+                                          "tire_radius": 0.3, **model}, warn=False)
+    sensors = Sensors(Tire(params), VehicleParameters(), {"N": Profile.constant(3900.0)}, MeasurementSpec(),
+                      Road.KNOWN)
+    # sliding at 20 % relative slip (V_x = 10 m/s, r*Omega = 8 m/s)
+    meas = sensors.measure(0.0, {"V_x": 10.0, "Omega": 8.0 / 0.3, "x": 0.0, "a_x": -5.0})
+    assert (meas.N, meas.mu_s) == (3900.0, 0.9)
+    assert meas.mu_k == pytest.approx(mu_k, rel=1e-12)
