@@ -240,3 +240,30 @@ def test_a_failed_closed_loop_run_writes_its_rows_events_and_controller_summary(
         rows = list(csv.DictReader(fh))
     assert rows and "mu_s_est" in rows[0]
     assert events.read_text().splitlines()[0] == "t,from_mode,to_mode,reason"
+
+
+# A slipping tire inside the band whose |F_req| an input step leaves within the lock hysteresis below F_s
+# (0.9995 F_s here) must lock at the step (tire-model.md, section 6); it spun up instead (an independent review
+# against a reference from the spec). F_req = 1093.87 N*m / 0.3 m less the wheel's share: 0.9995 * 0.9 * 3922.66 N.
+_IN_BAND = {"tire": {"tire_radius": 0.3, "static_friction_coefficient": 0.9, "kinetic_friction_coefficient": 0.7},
+            "vehicle": {"mass": 400.0, "wheel_inertia": 1.2}, "simulation": {"stop_time": 0.05, "output_step": 0.0005}}
+LOCK_AT_A_STEP = {
+    "torque step": (merged(_IN_BAND, tire={"initial_traction_state": "Tire is initially slipping"},
+                           initial={"speed": 8.0, "wheel_speed": 26.68},
+                           input={"torque": {"t": [0, 3e-5], "value": [1149.143247, 1093.87492893],
+                                             "interpolation": "previous"}}), 3e-5),
+    "touchdown": (merged(_IN_BAND, tire={"initial_traction_state": "Tire is initially in traction"},
+                         initial={"speed": 8.0}, input={"torque": 1093.87492893},
+                         vehicle={"normal_force": {"t": [0, 0.01, 0.01001], "value": [3922.66, 5, 3922.66],
+                                                   "interpolation": "previous"}}), 0.01001),
+}
+
+
+@pytest.mark.parametrize("data, t_lock", LOCK_AT_A_STEP.values(), ids=LOCK_AT_A_STEP.keys())
+def test_an_input_step_inside_the_band_locks_a_tire_the_static_limit_holds(data, t_lock):
+    res = simulate(parse_scenario(data, "in_band.toml"))
+    locks = [e for e in res.events if e.kind == "mode" and e.to_mode == 0]
+    assert [round(e.t, 9) for e in locks] == [t_lock]
+    after = res.t > t_lock
+    assert (res.mode[after] == 0).all()
+    assert abs(res.v_s[after]).max() < 1e-9  # rolling to the end (it spun up to v_s = 3 m/s)

@@ -583,7 +583,7 @@ class HybridSimulator:
                 if not math.isfinite(held):
                     raise SolverError(f"t = {ta:.6g} s: the controller returned a torque of {held}", ta)
             U = self._inputs(inputs, ta, X[i_x], held)
-            X, U = self.machine.initial(log, X, U) if s == 0 else self.machine.settle(log, 0.0, X, U)
+            X, U = self.machine.initial(log, X, U) if s == 0 else self.machine.settle_at_step(log, X, U)
             if log.stop is not None:
                 self._store_stop(run, U)
                 return

@@ -22,6 +22,7 @@ from .modes import (
     BAND_HYSTERESIS,
     BrakeState,
     GuardScales,
+    IN_BAND,
     GuardSpec,
     TireMode,
     Transition,
@@ -216,6 +217,20 @@ class ModeMachine:
         return [int(i) for i in np.flatnonzero(g < -self.guard_tol)]
 
     # -- settling -------------------------------------------------------------------------
+    def settle_at_step(self, log: EventLog, X: np.ndarray, U: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """:meth:`settle` at the start of a segment, after the inputs may have jumped.
+
+        A tire slipping inside the band locks here if the static limit holds
+        it, ``|F_req| <= F_s`` (tire-model.md, section 6: a guard an input jump
+        violates switches the mode at that instant). The lock guard's
+        hysteresis (``FORCE_HYSTERESIS``) is for the crossings located in
+        continuous time only: across it a torque step or a touchdown that left
+        ``|F_req|`` within 0.1 % below ``F_s`` never locked, and the wheel spun up.
+        """
+        if TireMode(int(X[self.i_mode])) in IN_BAND:
+            X = self._try_lock(log, 0.0, np.array(X, dtype=float).ravel(), U)
+        return self.settle(log, 0.0, X, U)
+
     def settle(self, log: EventLog, t: float, X: np.ndarray, U: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Apply every transition due at segment time ``t``; return the settled state and inputs.
 

@@ -21,7 +21,10 @@ traction band ``|v_s| <= v_traction_threshold``. The band is entered at
 ``v_traction_threshold`` and left at ``(1 + BAND_HYSTERESIS)`` times it, and a
 slipping tire locks at ``|F_req| <= (1 - FORCE_HYSTERESIS) * F_s``: a crossing
 is located to a small error, and without this hysteresis a state found just
-past an edge would start its next guard already crossed.
+past an edge would start its next guard already crossed. (That is the guard
+of continuous time; at a segment's start, after an input's jump, the mode
+machine locks an in-band tire at the spec's ``|F_req| <= F_s``:
+:meth:`tiremodel.machine.ModeMachine.settle_at_step`.)
 """
 
 from __future__ import annotations
