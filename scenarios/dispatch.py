@@ -186,6 +186,20 @@ def hybrid_figures(result: SimulationResult) -> dict[str, float | None]:
             "final_speed_m_s": fig["final_speed"]}
 
 
+def design_limits(scn: Scenario, summary: Mapping[str, Any] | None) -> list[str]:
+    """Warnings where an estimating controller meets what it is not designed for (README, "What a controller sees")."""
+    if not summary or summary.get("road") != "estimated":
+        return []
+    notes = []
+    if scn.vehicle is not None and scn.vehicle.grade:
+        notes.append(f"{scn.file}: vehicle.grade: the estimating controller's model has no grade; it reads the "
+                     "slope's force as road force (README, \"What a controller sees\")")
+    if scn.tire.enable_compliance:
+        notes.append(f"{scn.file}: tire.enable_compliance: the estimating controller's slip observer assumes a rigid "
+                     "tire and reads the carcass's wind-up as slip (README, \"What a controller sees\")")
+    return notes
+
+
 def failure_notes(scn: Scenario, summary: Mapping[str, Any] | None) -> list[str]:
     """A warning when the controller's solver failed at some samples (the run goes on, on its fallback torque)."""
     n = int((summary or {}).get("failures") or 0)
@@ -234,6 +248,7 @@ def run_scenario(scn: Scenario, *, optimize: bool = True, warm_start: Any = None
         from mpc.closed_loop import simulate_closed_loop
 
         result, loop_summary = simulate_closed_loop(scn)
+        notes.extend(design_limits(scn, loop_summary))
         notes.extend(failure_notes(scn, loop_summary))
         return Outcome(scn, kind, result, loop_summary, notes=tuple(notes))
     from tiremodel.runner import simulate
