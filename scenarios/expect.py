@@ -40,6 +40,33 @@ def _stopped(r: SimulationResult) -> bool:
     return any(e.kind == "stop" and e.reason == "stopped" for e in r.events) or bool(r.V_x[-1] <= 1e-9)
 
 
+ESTIMATE_SETTLING = 0.15
+"""[s] after the first breakaway, the time an estimating controller's belief is given to settle: the bisection
+of its first bracket of mu_s takes a few 10 ms samples (control.md: "after the first breakaway")."""
+
+
+def _estimate_error(coefficient: str) -> Callable[[SimulationResult], float]:
+    """The largest |mu_est - mu| of an estimating controller after its first breakaway (control.md).
+
+    Over the rows from :data:`ESTIMATE_SETTLING` after the first breakaway
+    from traction on; the road's coefficient is the result's ``mu_s`` /
+    ``mu_k`` column (a constant road: control.md's goal is for one). NaN
+    without an estimate (no estimating controller), without a breakaway, or
+    with no row that late.
+    """
+    def figure(r: SimulationResult) -> float:
+        if f"{coefficient}_est" not in r.signals:
+            return math.nan
+        first = next((e.t for e in r.events if e.kind == "mode" and e.from_mode == 0 and e.to_mode != 0), None)
+        if first is None:
+            return math.nan
+        settled = r.t >= first + ESTIMATE_SETTLING
+        if not settled.any():
+            return math.nan
+        return float(abs(r.signals[f"{coefficient}_est"][settled] - r.signals[coefficient][settled]).max())
+    return figure
+
+
 FIGURES: dict[str, Callable[[SimulationResult], float]] = {
     "max_abs_slip": lambda r: float(abs(r.S).max()),
     "mean_acceleration": _mean_acceleration,
@@ -49,6 +76,8 @@ FIGURES: dict[str, Callable[[SimulationResult], float]] = {
     "final_speed": lambda r: float(r.V_x[-1]),
     "max_abs_force": lambda r: float(abs(r.F_x).max()),
     "distance": lambda r: float(r.x[-1] - r.x[0]),
+    "estimate_error_mu_s": _estimate_error("mu_s"),
+    "estimate_error_mu_k": _estimate_error("mu_k"),
 }
 """Figures measured on every run (SI units), printed by ``tiremodel run``."""
 
@@ -79,8 +108,15 @@ CHECKS: dict[str, Check] = {
     "max_final_speed": Check("final_speed", operator.le, "<=", Kind.VELOCITY),
     "min_final_speed": Check("final_speed", operator.ge, ">=", Kind.VELOCITY),
     "min_distance": Check("distance", operator.ge, ">=", Kind.LENGTH),
+    "max_estimate_error_mu_s": Check("estimate_error_mu_s", operator.le, "<=", Kind.DIMENSIONLESS),
+    "max_estimate_error_mu_k": Check("estimate_error_mu_k", operator.le, "<=", Kind.DIMENSIONLESS),
 }
 """The keys ``[expect]`` accepts besides ``final_mode``."""
+
+
+_NOT_DEFINED = {"estimate_error_mu_s": "no estimate after a first breakaway",
+                "estimate_error_mu_k": "no estimate after a first breakaway"}
+"""How a figure that is not defined for a run is shown (a stopping figure: "not stopped")."""
 
 
 def measure(result: SimulationResult) -> dict[str, float]:
@@ -148,7 +184,7 @@ def check_expectations(result: SimulationResult, expect: Mapping[str, Any], file
             check = CHECKS[key]
             value = figures[check.figure]
             good = bool(math.isfinite(value) and check.compare(value, bound))
-            shown = "not stopped" if not math.isfinite(value) else f"{value:.6g}"
+            shown = _NOT_DEFINED.get(check.figure, "not stopped") if not math.isfinite(value) else f"{value:.6g}"
             lines.append(f"{check.figure} = {shown} {check.symbol} {bound:.6g}{'' if good else ' FAIL'}")
         ok = ok and good
     return ok, lines

@@ -341,3 +341,10 @@ def test_a_controller_whose_solver_fails_is_warned_of_with_its_first_failure(tmp
     assert re.fullmatch(rf"warning: {re.escape(str(path))}: the controller's solver failed at 10 of 10 samples \(the "
                         r"first at t = 0 s: .+\); at each the controller applied its fallback torque", warnings[0])
     assert "10 failures" in captured.out
+
+
+def test_an_estimate_bound_on_a_run_with_no_estimate_fails_saying_so(tmp_path, capsys):
+    write(tmp_path, "open.toml", dict(scenario(name="open loop"), expect={"max_estimate_error_mu_s": 0.03}))
+    assert main(["run", str(tmp_path / "open.toml"), "--workers", "1"]) == 1
+    (line,) = _lines(capsys.readouterr().out, "FAIL")
+    assert "estimate_error_mu_s = no estimate after a first breakaway <= 0.03 FAIL" in line

@@ -15,7 +15,7 @@ import pytest
 
 from mpc.headline import grip_time, launch_figure, regain_time, stop_excess
 from scenarios.dispatch import run_scenario
-from scenarios.expect import check_expectations
+from scenarios.expect import check_expectations, measure
 from scenarios.format import load_scenario
 from tiremodel.results import SimulationResult
 from tiremodel.scenario import Scenario
@@ -103,12 +103,19 @@ CONSTANT = [p for p in CONTROLLED if "_mpc_" in p.name and not p.name.endswith("
 
 @pytest.mark.parametrize("path", CONSTANT, ids=[p.name for p in CONSTANT])
 def test_belief_after_the_first_breakaway_on_a_constant_road(path):
-    """mu_k_est within 0.02 and mu_s_est within 0.03 of the road once the first breakaway is resolved."""
-    _, res, summary = run(path)
+    """mu_k_est within 0.02 and mu_s_est within 0.03 of the road once the first breakaway is resolved.
+
+    Measured by [expect]'s figures (scenarios.expect.ESTIMATE_SETTLING after the first breakaway), which each of
+    these files also bounds.
+    """
+    scn, res, summary = run(path)
+    fig = measure(res)
+    assert fig["estimate_error_mu_k"] <= 0.02
+    assert fig["estimate_error_mu_s"] <= 0.03
+    assert (scn.expect["max_estimate_error_mu_k"], scn.expect["max_estimate_error_mu_s"]) == (0.02, 0.03)
     first = next(e.t for e in res.mode_changes if e.from_mode == 0)
-    settled = res.t >= first + 0.15  # the bisection of the first bracket takes a few samples
-    assert np.all(np.abs(res.mu_k_est[settled] - res.mu_k[settled]) <= 0.02)
-    assert np.all(np.abs(res.mu_s_est[settled] - res.mu_s[settled]) <= 0.03)
+    settled = res.t >= first + 0.15  # (the figure's own definition, written out)
+    assert fig["estimate_error_mu_s"] == np.abs(res.mu_s_est[settled] - res.mu_s[settled]).max()
     belief = summary["belief"]
     assert belief["mu_s_lower"] <= belief["mu_s_est"] <= belief["mu_s_upper"] + 1e-12
     assert abs(belief["mu_k_est"] - res.mu_k[-1]) <= 0.02
