@@ -14,7 +14,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from mpc.closed_loop import build_controller, build_step, simulate_closed_loop
+from mpc.closed_loop import belief_columns, build_controller, build_step, simulate_closed_loop
 from mpc.compiled import CompiledLoop, build
 from mpc.traction import MPCConfig, TractionMPC
 from scenarios.cli import main
@@ -186,6 +186,8 @@ def test_codegen_output_compiles_warning_free_and_reproduces_the_python_torques(
                      sample_time=sample_time)
     ref = runs["traction-estimated"][0][0]
     np.testing.assert_allclose(result.signals["T"], ref.signals["T"], rtol=0, atol=1e-9)
+    result.signals.update(belief_columns(c_loop.beliefs, result.t))  # (as simulate_closed_loop adds them)
+    np.testing.assert_allclose(result.signals["mu_s_est"], ref.signals["mu_s_est"], rtol=0, atol=1e-12)
     ok, lines = check_expectations(result, scn.expect, scn.file)
     assert ok, lines
 
