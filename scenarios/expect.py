@@ -29,15 +29,29 @@ def _mean_acceleration(r: SimulationResult) -> float:
 
 
 def _stopping_distance(r: SimulationResult) -> float:
-    return float(r.x[-1] - r.x[0]) if _stopped(r) else float("inf")
+    k = _stop_row(r)
+    return float(r.x[k] - r.x[0]) if k is not None else float("inf")
 
 
 def _stopping_time(r: SimulationResult) -> float:
-    return float(r.t[-1] - r.t[0]) if _stopped(r) else float("inf")
+    k = _stop_row(r)
+    return float(r.t[k] - r.t[0]) if k is not None else float("inf")
 
 
-def _stopped(r: SimulationResult) -> bool:
-    return any(e.kind == "stop" and e.reason == "stopped" for e in r.events) or bool(r.V_x[-1] <= 1e-9)
+def _stop_row(r: SimulationResult) -> int | None:
+    """The row at which a car moving forward came to rest: the run's stop (``stop_when = "stopped"``, its last
+    row), else the first row with V_x <= 0 (to 1e-9 m/s); None for a car that never stopped, or never moved.
+
+    (It was the last row whenever the run ended at rest or moving backwards: a car held by its brake for seconds
+    after stopping, or rolled back down a slope, had the run's duration and end point as its stop.)
+    """
+    if any(e.kind == "stop" and e.reason == "stopped" for e in r.events):
+        return len(r.t) - 1
+    V = r.V_x
+    if len(V) < 2 or not V[0] > 1e-9:
+        return None
+    k = int((V <= 1e-9).argmax())
+    return k if V[k] <= 1e-9 else None
 
 
 ESTIMATE_SETTLING = 0.15

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import csv
 import json
+import math
 import os
 import re
 import shutil
@@ -348,3 +349,27 @@ def test_an_estimate_bound_on_a_run_with_no_estimate_fails_saying_so(tmp_path, c
     assert main(["run", str(tmp_path / "open.toml"), "--workers", "1"]) == 1
     (line,) = _lines(capsys.readouterr().out, "FAIL")
     assert "estimate_error_mu_s = no estimate after a first breakaway <= 0.03 FAIL" in line
+
+
+# a stop is where a car moving forward comes to rest, not the run's end: braked to rest and held there for
+# seconds, or rolling back down a slope, it was the end (stopping_time = the stop time, a negative distance)
+_BRAKED = (800 / 0.3) / (400 + 1.2 / 0.09)  # T/r over m + J/r^2 [m/s^2]: 6.452
+_ROLLED = 9.80665 * math.sin(math.atan(0.2)) * 400 / (400 + 1.2 / 0.09)  # the slope's deceleration, rolling
+STOPS = {
+    "braked and held": (scenario(input={"torque": "-800 N*m"}, simulation={"stop_time": "5 s"}), 10.0, _BRAKED),
+    "rolled back down a slope": (scenario(input={"torque": None}, vehicle={"grade": 0.2}, initial={"speed": "2 m/s"},
+                                          simulation={"stop_time": "3 s"}), 2.0, _ROLLED),
+}
+
+
+@pytest.mark.parametrize("data, v0, a", STOPS.values(), ids=STOPS.keys())
+def test_the_stopping_figures_are_those_of_the_first_rest(tmp_path, data, v0, a):
+    from scenarios.dispatch import run_scenario
+    from scenarios.expect import measure
+    from scenarios.format import parse_scenario
+
+    fig = measure(run_scenario(parse_scenario(data, "stop.toml")).result)
+    t_stop, distance = v0 / a, v0**2 / (2 * a)
+    assert t_stop <= fig["stopping_time"] < t_stop + 0.01  # the first 10 ms row at rest
+    # at that row (rolled back: a little way back down, at most a*dt^2/2)
+    assert distance - a * 0.01**2 / 2 - 1e-6 <= fig["stopping_distance"] <= distance + 1e-6
