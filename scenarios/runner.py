@@ -148,12 +148,11 @@ def run_file(file: str | Path, report: str | Path | None = None, stem: str = "")
 
 
 def _run_file(file: str, report: str | Path | None, stem: str, start: float) -> ScenarioRun:
-    import json
-
     from .dispatch import RunKind, run_scenario
     from .expect import check_expectations, measure
     from .format import load_scenario
 
+    scn = None
     try:
         scn = load_scenario(file)
         outcome = run_scenario(scn)
@@ -162,36 +161,54 @@ def _run_file(file: str, report: str | Path | None, stem: str, start: float) -> 
     except TireModelError as err:
         msg = str(err) if str(err).startswith(file) else f"{file}: {err}"
         code = EXIT_SOLVER if isinstance(err, SolverError) else EXIT_BAD_INPUT
-        return ScenarioRun(file, "error", code, message=msg, seconds=time.perf_counter() - start)
+        failed = ScenarioRun(file, "error", code, message=msg, name=scn.name if scn is not None else "")
+        partial = getattr(err, "partial_result", None)
+        if report is not None and scn is not None and partial is not None and len(partial):
+            # what was computed up to the failure is kept, as simulate keeps it
+            summary = getattr(err, "controller_summary", None)
+            failed.summary = _finite(summary)
+            failed.outputs = _write_report(scn, partial, None, failed.summary, scn.name, Path(report), stem)
+        failed.seconds = time.perf_counter() - start
+        return failed
     ok, checks = check_expectations(outcome.result, scn.expect, scn.file)
     run = ScenarioRun(file, "pass" if ok else "fail", EXIT_OK if ok else EXIT_FAILED, name=outcome.title,
                       description=str(scn.data.get("description", "")).strip(), kind=outcome.kind.value,
                       checks=checks if scn.expect else ["no [expect]"], figures=_finite(measure(outcome.result)),
                       summary=_finite(outcome.summary), notes=list(outcome.notes), detail=_detail(outcome.summary))
     if report is not None:
-        from .figures import plot_plan, plot_result
-
-        base = Path(report) / stem
-        base.parent.mkdir(parents=True, exist_ok=True)
-        rel = Path(stem)
-        outcome.result.write_csv(base.with_suffix(".csv"))
-        outcome.result.write_events_csv(Path(f"{base}.events.csv"))
-        run.outputs = {"csv": f"{rel}.csv", "events": f"{rel}.events.csv", "figure": f"{rel}.png"}
-        slip = scn.tire.slip_friction_parameterization.value.lower()
-        if outcome.kind is RunKind.OPTIMAL_CONTROL and outcome.plan is not None:
-            outcome.plan.write_csv(Path(f"{base}.plan.csv"))
-            run.outputs["plan"] = f"{rel}.plan.csv"
-            plot_plan(outcome.plan, outcome.result, Path(f"{base}.png"), title=outcome.title,
-                      ideal_distance=(outcome.summary or {}).get("ideal_distance_m"), slip=slip)
-        else:
-            demand = scn.inputs["T"].value(outcome.result.t) if "T" in scn.inputs else None
-            plot_result(outcome.result, Path(f"{base}.png"), title=outcome.title, tire_radius=scn.tire.tire_radius,
-                        demand=demand, slip=slip)
-        if run.summary is not None:
-            Path(f"{base}.summary.json").write_text(json.dumps(run.summary, indent=2, default=str) + "\n")
-            run.outputs["summary"] = f"{rel}.summary.json"
+        plan = outcome.plan if outcome.kind is RunKind.OPTIMAL_CONTROL else None
+        run.outputs = _write_report(scn, outcome.result, plan, run.summary, outcome.title, Path(report), stem)
     run.seconds = time.perf_counter() - start
     return run
+
+
+def _write_report(scn: Any, result: Any, plan: Any, summary: dict[str, Any] | None, title: str, report: Path,
+                  stem: str) -> dict[str, str]:
+    """A scenario's files under ``report/stem``: its rows, events, plan, summary and figure; their relative paths."""
+    import json
+
+    from .figures import plot_plan, plot_result
+
+    base = report / stem
+    base.parent.mkdir(parents=True, exist_ok=True)
+    rel = Path(stem)
+    result.write_csv(base.with_suffix(".csv"))
+    result.write_events_csv(Path(f"{base}.events.csv"))
+    outputs = {"csv": f"{rel}.csv", "events": f"{rel}.events.csv", "figure": f"{rel}.png"}
+    slip = scn.tire.slip_friction_parameterization.value.lower()
+    if plan is not None:
+        plan.write_csv(Path(f"{base}.plan.csv"))
+        outputs["plan"] = f"{rel}.plan.csv"
+        plot_plan(plan, result, Path(f"{base}.png"), title=title,
+                  ideal_distance=(summary or {}).get("ideal_distance_m"), slip=slip)
+    else:
+        demand = scn.inputs["T"].value(result.t) if "T" in scn.inputs else None
+        plot_result(result, Path(f"{base}.png"), title=title, tire_radius=scn.tire.tire_radius, demand=demand,
+                    slip=slip)
+    if summary is not None:
+        Path(f"{base}.summary.json").write_text(json.dumps(summary, indent=2, default=str) + "\n")
+        outputs["summary"] = f"{rel}.summary.json"
+    return outputs
 
 
 def pooled(fn: Callable[..., Any], tasks: Sequence[tuple[Any, ...]],

@@ -373,3 +373,26 @@ def test_the_stopping_figures_are_those_of_the_first_rest(tmp_path, data, v0, a)
     assert t_stop <= fig["stopping_time"] < t_stop + 0.01  # the first 10 ms row at rest
     # at that row (rolled back: a little way back down, at most a*dt^2/2)
     assert distance - a * 0.01**2 / 2 - 1e-6 <= fig["stopping_distance"] <= distance + 1e-6
+
+
+TABLE_LEFT = scenario(name="table left", tire={"friction_model": "Table lookup kinetic friction coefficient",
+                                                "static_friction_coefficient": 0.95, "slip_vector": [0, 0.1, 0.3],
+                                                "kinetic_friction_coefficient_vector": [0.8, 0.85, 0.7],
+                                                "friction_extrapolation_type": "Error",
+                                                "kinetic_friction_coefficient": None},
+                      input={"torque": {"t": [0, 0.1], "value": [0, -3000], "unit": "N*m"}},
+                      simulation={"stop_time": "1 s"})
+"""Braked hard onto the end of a table under Error: a bad-input error at t = 0.061 s, rows computed before it."""
+
+
+def test_a_scenario_that_fails_midway_keeps_its_rows_in_the_report(tmp_path, capsys):
+    path = write(tmp_path, "table.toml", TABLE_LEFT)
+    report = tmp_path / "report"
+    assert main(["run", str(path), "--workers", "1", "--report", str(report)]) == 2
+    (row,) = json.loads((report / "report.json").read_text())
+    assert (row["status"], row["name"]) == ("error", "table left")
+    assert row["outputs"] == {"csv": "table.csv", "events": "table.events.csv", "figure": "table.png"}
+    with open(report / "table.csv", newline="") as fh:
+        t = [float(r["t"]) for r in csv.DictReader(fh)]
+    assert t[0] == 0.0 and 0.06 <= t[-1] <= 0.0610  # every row up to the failure (it kept none)
+    assert (report / "table.png").stat().st_size > 0
