@@ -364,7 +364,7 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
     from .dispatch import RunKind
     from .grid import parse_grid
     from .runner import progress_line
-    from .sweep import note_ratio, plan_sweep, run_sweep
+    from .sweep import BAD_INPUT, note_ratio, plan_sweep, run_sweep
 
     grid = parse_grid(args.grid, scn.file)
     plan = plan_sweep(scn, grid)
@@ -389,8 +389,11 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
           f"{counts['error']} error" + (f"; plot {args.plot}" if args.plot else ""))
     errors = [r for r in rows if r["status"] == "error"]
     if errors:
-        print(f"error: case {errors[0]['case']}: {errors[0]['message']}", file=sys.stderr)
-        return EXIT_SOLVER
+        # as run: a bad case (2) before a solver's failure (3); the first of that kind named with the file
+        bad = [r for r in errors if r["message"].startswith(BAD_INPUT)]
+        first = (bad or errors)[0]
+        print(f"error: {args.file}: case {first['case']}: {first['message']}", file=sys.stderr)
+        return EXIT_BAD_INPUT if bad else EXIT_SOLVER
     return EXIT_FAILED if counts["fail"] else EXIT_OK
 
 

@@ -99,7 +99,8 @@ _SWEEP = (
     Column("wall_time", "s", "the case's wall time in its worker", "scenarios.sweep.case_row"),
     Column("road", "-", "what a controller was told of the road: estimated, or known (the oracle's bound, labelled "
            "so); empty without a controller", "scenarios.sweep.case_row"),
-    Column("message", "-", "the error of a case with status error, or its failed bounds",
+    Column("message", "-", "the error of a case with status error (after \"bad input: \" or \"solver failure: \"), "
+           "or its failed bounds",
            "scenarios.sweep.case_row"),
 )
 

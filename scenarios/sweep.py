@@ -32,7 +32,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from tiremodel.errors import ParameterError, RunInterrupted, ScenarioError, TireModelError
+from tiremodel.errors import ParameterError, RunInterrupted, ScenarioError, SolverError, TireModelError
 from tiremodel.scenario import Scenario
 from tiremodel.units import Kind, to_si
 
@@ -47,6 +47,10 @@ CASE_COLUMNS = ("status", *SWEEP_FIGURES, "v0", "mu_s", "mu_k", "plan_stopping_d
                 "ideal_distance", "locked_wheel_distance", "over_ideal_percent", "ipopt_iterations", "solve_time",
                 "wall_time", "road", "message")
 """The columns of RESULTS.csv after ``case`` and one column per grid key (units in :mod:`scenarios.columns`)."""
+
+BAD_INPUT, SOLVER_FAILURE = "bad input", "solver failure"
+"""How the message of an error row starts: a case refused as bad input (exit 2, e.g. a table left under Error)
+or one whose solver failed (exit 3)."""
 
 MAX_CHUNK = 4
 """Cases per task at most: neighbours warm-start each other within a task; a kill loses the tasks in flight."""
@@ -149,7 +153,9 @@ def case_row(case: Case, file: str, warm: Any = None) -> tuple[dict[str, Any], A
     except RunInterrupted:  # the user's Ctrl-C ends the sweep, not only this case
         raise KeyboardInterrupt from None
     except TireModelError as err:
-        row.update(status="error", message=str(err).replace("\n", " "))
+        # which kind of error it is stays in the file (the exit code of a sweep, resumed or not, is read from it)
+        kind = SOLVER_FAILURE if isinstance(err, SolverError) else BAD_INPUT
+        row.update(status="error", message=f"{kind}: {err}".replace("\n", " "))
     else:
         ok, lines = check_expectations(outcome.result, scn.expect, scn.file)
         fig = measure(outcome.result)

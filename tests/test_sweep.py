@@ -189,3 +189,18 @@ def test_a_case_whose_solver_fails_is_an_error_row_and_the_others_run(case_file,
     assert "too much work" in rows[1]["message"] and rows[1]["mean_acceleration"] == ""
     err = capsys.readouterr().err
     assert "case 1" in err and "too much work" in err
+
+
+def test_a_case_that_is_bad_input_at_run_time_exits_2_naming_the_file(tmp_path, capsys):
+    # a table left under Error is bad input (scenario-format.md: exit 2), as simulate and run have it, not a
+    # solver failure; a solver failure elsewhere in the sweep does not hide it
+    from test_run import TABLE_LEFT
+
+    path = write(tmp_path, "table.toml", TABLE_LEFT)
+    out = tmp_path / "r.csv"
+    assert main(["sweep", str(path), "--grid", "initial.speed=10,12", "--out", str(out), "--workers", "1"]) == 2
+    rows = _rows(out)
+    assert [r["status"] for r in rows] == ["error", "error"]
+    assert all(r["message"].startswith("bad input: t = ") for r in rows)
+    (line,) = capsys.readouterr().err.strip().splitlines()
+    assert line.startswith(f"error: {path}: case 0: bad input: t = 0.06")
