@@ -134,10 +134,11 @@ def validate_sections(controller: Mapping[str, Any], measurement: Mapping[str, A
     if "sample_time" in cfg and not cfg["sample_time"] > 0:
         raise ScenarioError(f"controller.sample_time: {controller['sample_time']!r} must be > 0", file,
                             "controller.sample_time")
-    if ctype != "none":  # [controller].road and its belief, [measurement] (control.md)
-        from mpc.sections import parse_measurement, parse_road
+    from mpc.sections import parse_measurement, parse_road
 
+    if ctype != "none":  # [controller].road and its belief (control.md)
         parse_road(cfg, file)
+    if measurement:  # checked even when no controller reads it (then ignored, with a warning): bad input is bad
         parse_measurement(measurement, file)
     if optimal_control:
         from mpc.sections import OPTIMAL_CONTROL_KEYS
@@ -158,7 +159,7 @@ def validate(scn: Scenario) -> None:
     ScenarioError
         Naming the file and the key.
     """
-    parse_expectations(scn.expect, scn.file)
+    parse_expectations(scn.expect, scn.file, absolute_slip=scn.absolute_slip)
     validate_sections(scn.controller, scn.measurement, scn.optimal_control, scn.file)
     qp_solver = scn.controller.get("qp_solver")
     if qp_solver is not None:

@@ -138,7 +138,13 @@ def measure(result: SimulationResult) -> dict[str, float]:
     return {name: fn(result) for name, fn in FIGURES.items()}
 
 
-def parse_expectations(expect: Mapping[str, Any], file: str) -> dict[str, Any]:
+_RANGES: dict[str, tuple[float, float]] = {
+    "max_abs_slip": (0.0, math.inf), "traction_fraction": (0.0, 1.0), "stopping_distance": (0.0, math.inf),
+    "stopping_time": (0.0, math.inf), "estimate_error_mu_s": (0.0, math.inf), "estimate_error_mu_k": (0.0, math.inf)}
+"""The values a figure can take (the others: any): a bound outside them can never be met."""
+
+
+def parse_expectations(expect: Mapping[str, Any], file: str, *, absolute_slip: bool = False) -> dict[str, Any]:
     """Check the ``[expect]`` keys and convert their bounds to SI.
 
     Raises
@@ -150,7 +156,7 @@ def parse_expectations(expect: Mapping[str, Any], file: str) -> dict[str, Any]:
     for key, raw in expect.items():
         name = f"expect.{key}"
         if key == "final_mode":
-            text = str(raw).strip().lower() if not isinstance(raw, int) else raw
+            text = str(raw).strip().lower() if not isinstance(raw, int) or isinstance(raw, bool) else raw
             if isinstance(text, int) and text in (-1, 0, 1):
                 out[key] = {text}
             elif text in _MODES:
@@ -163,10 +169,15 @@ def parse_expectations(expect: Mapping[str, Any], file: str) -> dict[str, Any]:
         if check is None:
             allowed = ", ".join(["final_mode", *CHECKS])
             raise ScenarioError(f"{name}: unknown expectation; allowed: {allowed}", file, name)
+        # |S| is dimensionless as a relative slip, an angular velocity as an absolute one (tire-model.md, section 4)
+        kind = Kind.ANGULAR_VELOCITY if key == "max_abs_slip" and absolute_slip else check.kind
         try:
-            out[key] = to_si(raw, check.kind, name)
+            out[key] = to_si(raw, kind, name)
         except ParameterError as exc:
             raise ScenarioError(f"{name}: {raw!r} {exc.rule}", file, name) from None
+        lo, hi = _RANGES.get(check.figure, (-math.inf, math.inf))
+        if not lo <= out[key] <= hi:
+            raise ScenarioError(f"{name}: {raw!r} can never be met: {check.figure} is in [{lo:g}, {hi:g}]", file, name)
     for key, check in CHECKS.items():  # a min above its max can never pass: bad input, not a failure
         if check.symbol == ">=" and key in out:
             top = next((k for k, c in CHECKS.items() if c.figure == check.figure and c.symbol == "<="), None)
@@ -176,7 +187,8 @@ def parse_expectations(expect: Mapping[str, Any], file: str) -> dict[str, Any]:
     return out
 
 
-def check_expectations(result: SimulationResult, expect: Mapping[str, Any], file: str) -> tuple[bool, list[str]]:
+def check_expectations(result: SimulationResult, expect: Mapping[str, Any], file: str, *,
+                       absolute_slip: bool = False) -> tuple[bool, list[str]]:
     """Compare a run with its ``[expect]`` section.
 
     Returns
@@ -185,7 +197,7 @@ def check_expectations(result: SimulationResult, expect: Mapping[str, Any], file
     lines : list of str
         One ``figure = value op bound`` text per check, failures marked ``FAIL``.
     """
-    bounds = parse_expectations(expect, file)
+    bounds = parse_expectations(expect, file, absolute_slip=absolute_slip)
     figures = measure(result)
     ok = True
     lines: list[str] = []
@@ -193,7 +205,8 @@ def check_expectations(result: SimulationResult, expect: Mapping[str, Any], file
         if key == "final_mode":
             final = int(result.mode[-1])
             good = final in bound
-            lines.append(f"final_mode = {final}{'' if good else ' FAIL'}")
+            wanted = " or ".join(str(m) for m in sorted(bound))
+            lines.append(f"final_mode = {final} in {{{wanted}}}{'' if good else ' FAIL'}")
         else:
             check = CHECKS[key]
             value = figures[check.figure]

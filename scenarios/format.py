@@ -17,7 +17,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 from tiremodel.errors import ParameterError, ScenarioError, spell, suggest
-from tiremodel.options import FrictionModel
+from tiremodel.options import FrictionModel, SlipParameterization
 from tiremodel.parameters import IgnoredParameterWarning, TireParameters
 from tiremodel.profiles import PLAUSIBLE as ENGINE_PLAUSIBLE
 from tiremodel.profiles import Basis, Profile, ProfileInterpolation
@@ -224,6 +224,8 @@ def parse_scenario(data: Mapping[str, Any], file: str = "<scenario>") -> Scenari
     name = data.get("name", Path(file).stem)
     if not isinstance(name, str):
         raise rd.fail("name", f"{name!r} must be a string")
+    if not isinstance(data.get("description", ""), str):
+        raise rd.fail("description", f"{data['description']!r} must be a string")
 
     # tire ---------------------------------------------------------------------------------
     tire_raw = rd.section("tire")
@@ -321,7 +323,8 @@ def parse_scenario(data: Mapping[str, Any], file: str = "<scenario>") -> Scenari
     if measurement and ctype == "none":
         notes.append(f"{file}: [measurement] is ignored: there is no controller to read the sensors")
     expect = rd.section("expect")
-    parse_expectations(expect, file)  # its bounds and their units (checked again by dispatch.validate)
+    # its bounds and their units (checked again by dispatch.validate)
+    parse_expectations(expect, file, absolute_slip=tire.slip_friction_parameterization is SlipParameterization.ABSOLUTE)
     optimal_control = rd.section("optimal_control")
     from .dispatch import validate_sections  # the controllers' sections: their keys and units, no engine
 

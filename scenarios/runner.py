@@ -170,7 +170,7 @@ def _run_file(file: str, report: str | Path | None, stem: str, start: float) -> 
             failed.outputs = _write_report(scn, partial, None, failed.summary, scn.name, Path(report), stem)
         failed.seconds = time.perf_counter() - start
         return failed
-    ok, checks = check_expectations(outcome.result, scn.expect, scn.file)
+    ok, checks = check_expectations(outcome.result, scn.expect, scn.file, absolute_slip=scn.absolute_slip)
     run = ScenarioRun(file, "pass" if ok else "fail", EXIT_OK if ok else EXIT_FAILED, name=outcome.title,
                       description=str(scn.data.get("description", "")).strip(), kind=outcome.kind.value,
                       checks=checks if scn.expect else ["no [expect]"], figures=_finite(measure(outcome.result)),

@@ -396,3 +396,13 @@ def test_a_scenario_that_fails_midway_keeps_its_rows_in_the_report(tmp_path, cap
         t = [float(r["t"]) for r in csv.DictReader(fh)]
     assert t[0] == 0.0 and 0.06 <= t[-1] <= 0.0610  # every row up to the failure (it kept none)
     assert (report / "table.png").stat().st_size > 0
+
+
+def test_a_slip_bound_is_in_the_slip_s_unit_and_the_final_mode_line_shows_its_bound(tmp_path, capsys):
+    # an absolute slip S is in rad/s (tire-model.md, section 4): its bound is too (a dimensionless one was taken)
+    absolute = scenario(name="absolute", tire={"slip_friction_parameterization": "Absolute"},
+                        expect={"max_abs_slip": "5 rad/s", "final_mode": "slipping"})
+    write(tmp_path, "absolute.toml", absolute)
+    assert main(["run", str(tmp_path / "absolute.toml"), "--workers", "1"]) == 1
+    (line,) = _lines(capsys.readouterr().out, "FAIL")
+    assert re.search(r"max_abs_slip = \S+ <= 5; ", line) and line.endswith("final_mode = 0 in {-1 or 1} FAIL")
