@@ -39,8 +39,8 @@ PLAUSIBLE: dict[str, tuple[float, float, str]] = {
     "vehicle.drag_area": (0.0, 1e3, "m^2"),
     "vehicle.air_density": (1e-3, 1e2, "kg/m^3"),
     "vehicle.grade": (-10.0, 10.0, "(rise over run)"),
-    "initial.speed": (-1e3, 1e3, "m/s"),
-    "initial.wheel_speed": (-1e5, 1e5, "rad/s"),
+    "initial.speed": (-ENGINE_PLAUSIBLE["V_x"], ENGINE_PLAUSIBLE["V_x"], "m/s"),  # the engine's own bounds
+    "initial.wheel_speed": (-ENGINE_PLAUSIBLE["Omega"], ENGINE_PLAUSIBLE["Omega"], "rad/s"),
     "simulation.stop_time": (0.0, 1e7, "s"),
 }
 """Plausibility bounds [SI] of physical quantities: a value outside (a unit slip, 1e300) is bad input naming

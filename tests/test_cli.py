@@ -324,6 +324,10 @@ BAD_INPUTS: list[tuple[str, Any, list[str]]] = [
     ("profile-value-unit", _bad(input={"torque": {"t": [0, 1], "value": [0, 1], "unit": "N"}}),
      ["input.torque.value"]),
     ("rig-and-vehicle", dict(scenario(), rig={"speed": 10, "wheel_speed": 33, "normal_force": 4000}), ["rig"]),
+    # the rigid rig never holds traction, but inconsistent velocities under "in traction" are an error there too
+    ("rigid-rig-traction-inconsistent", {"name": "rig", "tire": BASE["tire"], "simulation": BASE["simulation"],
+                                         "rig": {"speed": 10, "wheel_speed": 25, "normal_force": 4000}},
+     ["tire.initial_traction_state", "r*Omega - V_x = -2.5 m/s", "rig.speed and rig.wheel_speed"]),
     # issue 10: nothing misread silently, one clear line
     ("controller-typo-type", _bad(controller={"typ": "mpc"}), ["controller.typ", "did you mean 'type'"]),
     ("controller-none-with-keys", _bad(controller={"type": "none", "horizon": 10}),
@@ -342,6 +346,7 @@ BAD_INPUTS: list[tuple[str, Any, list[str]]] = [
     ("radius-3-km", _bad(tire={"tire_radius": "3 km"}), ["tire.tire_radius", "3 km", "plausible"]),
     ("speed-1e300", _bad(initial={"speed": 1e300}), ["initial.speed", "plausible"]),
     ("wheel-inertia-1e-300", _bad(vehicle={"wheel_inertia": 1e-300}), ["vehicle.wheel_inertia", "plausible"]),
+    ("wheel-speed-5e4", _bad(initial={"wheel_speed": "5e4 rad/s"}), ["initial.wheel_speed", "[-10000, 10000] rad/s"]),
     # found by a review against scenario-format.md: each was accepted
     ("slip-bound-in-percent-for-an-absolute-slip", _bad(tire={"slip_friction_parameterization": "Absolute"},
                                                         expect={"max_abs_slip": "5 %"}),

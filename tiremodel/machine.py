@@ -376,7 +376,10 @@ class ModeMachine:
         X[self.i_mode] = TireMode.SLIP_POS_BAND
         v_s = self.info(0.0, X, U)["v_kin"]
         v_tol = p.v_traction_threshold
-        if p.initial_traction_state is InitialTractionState.TRACTION and self.model.can_lock:
+        traction = p.initial_traction_state is InitialTractionState.TRACTION
+        if traction and self.model.can_lock or traction and abs(v_s) > v_tol:
+            # (inconsistent velocities are an error on every plant, the rigid rig's too, which cannot hold
+            # traction at all and slips from consistent ones)
             if abs(v_s) > v_tol:
                 raise InconsistentStateError(
                     f"tire.initial_traction_state = \"{p.initial_traction_state.value}\" but the initial slip velocity "
