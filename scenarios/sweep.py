@@ -8,14 +8,14 @@ scenario, with the study figure.
 
 Every case is built and checked (its scenario parsed, its ``[expect]``,
 ``[controller]`` and ``[optimal_control]`` read) before the first runs, so a bad
-key or value is a one-line error naming the case. The cases run in chunks of
-neighbours along a serpentine path through the grid, each chunk in one worker
-process, an optimal-control case warm-started from the one before it in its
-chunk (they differ in one value). One process, the caller's, writes
-RESULTS.csv: a row per case, appended and flushed as its chunk finishes; with
-``--resume`` the cases already in the file are skipped (a torn last line, from a
-kill in mid-write, is cut off first), so a killed sweep loses at most the
-chunks in flight and never writes a case twice.
+key or value is a one-line error naming the case. The cases run along a
+serpentine path through the grid, each its own task on a worker process, but
+optimal-control cases in chunks of neighbours, each warm-started from the one
+before it in its chunk (they differ in one value). One process, the caller's,
+writes RESULTS.csv: a row per case, appended and flushed as its task finishes;
+with ``--resume`` the cases already in the file are skipped (a torn last line,
+from a kill in mid-write, is cut off first), so a killed sweep loses at most
+the tasks in flight and never writes a case twice.
 """
 
 from __future__ import annotations
@@ -125,10 +125,13 @@ def plan_sweep(scn: Scenario, grid: list[Axis]) -> SweepPlan:
         kinds.add(kind_of(case_scn))
         cases[idx] = Case(number[idx], pairs, data)
     order = [number[idx] for idx in serpentine(sizes)]
-    chunk = max(1, min(MAX_CHUNK, math.ceil(len(order) / (4 * (os.cpu_count() or 1)))))
-    chunks = tuple(tuple(order[i:i + chunk]) for i in range(0, len(order), chunk))
     keys = tuple(k for keys, _ in grid for k in keys)
     kind = kinds.pop() if len(kinds) == 1 else kind_of(scn)
+    # neighbours share a task only to warm-start an optimal-control case from the one before; every other case is
+    # a task of its own, so that its row is written as it finishes (scenario-format.md)
+    chunk = max(1, min(MAX_CHUNK, math.ceil(len(order) / (4 * (os.cpu_count() or 1))))) \
+        if kind is RunKind.OPTIMAL_CONTROL else 1
+    chunks = tuple(tuple(order[i:i + chunk]) for i in range(0, len(order), chunk))
     return SweepPlan(scn.file, keys, tuple(cases[idx] for idx in product), chunks, kind, ratio)
 
 
@@ -137,6 +140,8 @@ def _text(value: Any) -> str:
     """A cell of RESULTS.csv: empty for a figure that does not apply (None, NaN, infinite)."""
     if value is None:
         return ""
+    if isinstance(value, bool):  # as TOML and --grid spell it (Python's True was written)
+        return "true" if value else "false"
     if isinstance(value, float):
         return repr(value) if math.isfinite(value) else ""
     return str(value)

@@ -204,3 +204,24 @@ def test_a_case_that_is_bad_input_at_run_time_exits_2_naming_the_file(tmp_path, 
     assert all(r["message"].startswith("bad input: t = ") for r in rows)
     (line,) = capsys.readouterr().err.strip().splitlines()
     assert line.startswith(f"error: {path}: case 0: bad input: t = 0.06")
+
+
+def test_a_swept_boolean_is_written_as_toml_spells_it(case_file, tmp_path):
+    out = tmp_path / "r.csv"
+    assert main(["sweep", str(case_file), "--grid", "tire.enable_resistance=true,false", "--out", str(out),
+                 "--workers", "1"]) in (0, 1)
+    assert [r["tire.enable_resistance"] for r in _rows(out)] == ["true", "false"]
+
+
+@pytest.mark.parametrize("name, chunked", [("braking/optimal_dry.toml", True), ("braking/abs_dry_none.toml", False)])
+def test_only_optimal_control_cases_share_a_task(name, chunked):
+    # a row is written as its task ends (scenario-format.md: as each case finishes); an optimal-control case
+    # shares its task with neighbours it warm-starts
+    from scenarios.format import load_scenario
+    from scenarios.grid import parse_grid
+    from scenarios.sweep import plan_sweep
+
+    root = Path(__file__).resolve().parents[1] / "scenarios"
+    plan = plan_sweep(load_scenario(root / name), parse_grid(["initial.speed=" + ",".join(map(str, range(10, 26)))]))
+    sizes = {len(c) for c in plan.chunks}
+    assert (max(sizes) > 1) is chunked and sum(len(c) for c in plan.chunks) == 16
