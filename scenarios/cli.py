@@ -358,7 +358,10 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
     import time
 
     out = Path(args.out)
-    check_outputs([args.file], {"--out": out, "--plot": args.plot}, figures=("--plot",))
+    from .sweep import identity_path
+
+    check_outputs([args.file], {"--out": out, "--plot": args.plot, "(the sweep's identity)": identity_path(out)},
+                  figures=("--plot",))
     scn = _load(args.file)
     print_notes(scn.warnings)
     from .dispatch import RunKind

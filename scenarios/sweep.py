@@ -192,6 +192,49 @@ def run_chunk(cases: Sequence[Case], file: str) -> list[dict[str, Any]]:
 
 
 # -- RESULTS.csv ----------------------------------------------------------------------------
+def identity_path(out: Path) -> Path:
+    """The file beside RESULTS.csv that says which sweep wrote it (``RESULTS.sweep.json``)."""
+    return out.with_name(out.stem + ".sweep.json")
+
+
+def fingerprint(plan: SweepPlan) -> str:
+    """A digest of every case's scenario data and grid values: the same for the same sweep, whatever the run."""
+    import hashlib
+    import json
+
+    cases = [[c.index, [[k, _text(v)] for k, v in c.settings], c.data] for c in plan.cases]
+    return hashlib.sha256(json.dumps(cases, sort_keys=True, default=str).encode()).hexdigest()
+
+
+def check_identity(out: Path, plan: SweepPlan) -> None:
+    """Refuse to resume a RESULTS.csv that another sweep (another scenario, or the same one changed) wrote.
+
+    Raises
+    ------
+    ScenarioError
+        No identity file beside it (a file no sweep wrote), or another sweep's.
+    """
+    import json
+
+    side = identity_path(out)
+    try:
+        found = json.loads(side.read_text()).get("fingerprint")
+    except (OSError, ValueError, AttributeError):
+        raise ScenarioError(f"--resume: {out}: no readable {side.name} beside it says which sweep wrote it; "
+                            "run without --resume to start it anew", str(out)) from None
+    if found != fingerprint(plan):
+        raise ScenarioError(f"--resume: {out} was written by another sweep (another scenario, grid or scenario "
+                            f"file than {plan.file}, by {side.name}); run without --resume to start it anew",
+                            str(out))
+
+
+def write_identity(out: Path, plan: SweepPlan) -> None:
+    import json
+
+    identity_path(out).write_text(json.dumps({"scenario": plan.file, "grid": list(plan.keys),
+                                              "fingerprint": fingerprint(plan)}, indent=2) + "\n")
+
+
 def read_done(path: Path, plan: SweepPlan) -> set[int]:
     """The cases already in RESULTS.csv (``--resume``), after cutting off a torn last line.
 
@@ -301,7 +344,12 @@ def run_sweep(plan: SweepPlan, out: Path, *, workers: int | None = None, dask: s
     progress : callable, optional
         Called with (done, total, row) as each case's row is written.
     """
-    done = read_done(out, plan) if resume and out.exists() else set()
+    resuming = resume and out.exists()
+    if resuming:
+        check_identity(out, plan)
+    else:
+        write_identity(out, plan)
+    done = read_done(out, plan) if resuming else set()
     todo = [[plan.cases[i] for i in chunk if i not in done] for chunk in plan.chunks]
     todo = [chunk for chunk in todo if chunk]
     total = sum(len(c) for c in todo)

@@ -127,7 +127,7 @@ def test_resume_refuses_a_file_of_another_sweep(case_file, tmp_path, capsys):
     code = main(["sweep", str(case_file), *_grid(TORQUES[2:4], SPEEDS[:1]), "--out", str(out), "--workers", "1",
                  "--resume"])
     err = capsys.readouterr().err.strip().splitlines()
-    assert code == 2 and len(err) == 1 and "other grid values" in err[0]
+    assert code == 2 and len(err) == 1 and "written by another sweep" in err[0]
 
 
 def test_a_bad_case_is_rejected_before_any_runs(case_file, tmp_path, capsys):
@@ -225,3 +225,19 @@ def test_only_optimal_control_cases_share_a_task(name, chunked):
     plan = plan_sweep(load_scenario(root / name), parse_grid(["initial.speed=" + ",".join(map(str, range(10, 26)))]))
     sizes = {len(c) for c in plan.chunks}
     assert (max(sizes) > 1) is chunked and sum(len(c) for c in plan.chunks) == 16
+
+
+def test_resume_refuses_a_file_another_scenario_wrote(case_file, tmp_path, capsys):
+    # the same columns and grid values, another scenario: it was taken, and its cases mixed into the file
+    out = tmp_path / "r.csv"
+    grid = ["--grid", "initial.speed=1,2"]
+    assert main(["sweep", str(case_file), *grid, "--out", str(out), "--workers", "1"]) in (0, 1)
+    other = write(tmp_path, "other.toml", scenario(name="other", input={"torque": "-300 N*m"}))
+    lines = out.read_text().splitlines()
+    out.write_text("\n".join(lines[:2]) + "\n")  # as if killed after case 0
+    assert main(["sweep", str(other), *grid, "--out", str(out), "--workers", "1", "--resume"]) == 2
+    (line,) = capsys.readouterr().err.strip().splitlines()[-1:]
+    assert "--resume" in line and "written by another sweep" in line
+    assert out.read_text().splitlines() == lines[:2]  # nothing added
+    assert main(["sweep", str(case_file), *grid, "--out", str(out), "--workers", "1", "--resume"]) in (0, 1)
+    assert len(_rows(out)) == 2
