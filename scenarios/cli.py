@@ -300,6 +300,29 @@ def _workers(value: str) -> int:
     return n
 
 
+REPORT_SUFFIXES = (".csv", ".events.csv", ".png", ".summary.json", ".plan.csv")
+"""The files ``run --report`` writes for a scenario, after its stem (:func:`scenarios.runner.report_stems`)."""
+
+
+def _check_report_paths(files: Sequence[Path], report: Path, junit: str | None) -> None:
+    """Refuse, before any work starts, two of ``run --report``'s files (or --junit) that would be one path."""
+    from .runner import report_stems
+
+    seen: dict[Path, str] = {(report / "index.html").resolve(): "--report's index.html",
+                             (report / "report.json").resolve(): "--report's report.json"}
+    if junit:
+        where = Path(junit).resolve()
+        if where in seen:
+            raise CommandError(f"--junit {junit}: is also {seen[where]}; it would be overwritten; choose another path")
+    for f, stem in report_stems(files).items():
+        for suffix in REPORT_SUFFIXES:
+            where = (report / f"{stem}{suffix}").resolve()
+            if where in seen:
+                raise CommandError(f"--report {report}: {f}'s {stem}{suffix} is also {seen[where]}; one would "
+                                   "overwrite the other; rename one of the scenario files")
+            seen[where] = f"{f}'s {stem}{suffix}"
+
+
 def _cmd_run(args: argparse.Namespace) -> int:
     import fnmatch
 
@@ -315,6 +338,8 @@ def _cmd_run(args: argparse.Namespace) -> int:
     if args.junit:  # a CI's output directory is made, as --report's is
         check_directory("--junit", Path(args.junit).parent)
         check_outputs(files, {"--junit": args.junit})
+    if report is not None:
+        _check_report_paths(files, report, args.junit)
 
     finished: dict[str, Any] = {}
 

@@ -406,3 +406,17 @@ def test_a_slip_bound_is_in_the_slip_s_unit_and_the_final_mode_line_shows_its_bo
     assert main(["run", str(tmp_path / "absolute.toml"), "--workers", "1"]) == 1
     (line,) = _lines(capsys.readouterr().out, "FAIL")
     assert re.search(r"max_abs_slip = \S+ <= 5; ", line) and line.endswith("final_mode = 0 in {-1 or 1} FAIL")
+
+
+def test_report_files_that_would_be_one_path_are_refused_before_any_work(tmp_path, capsys):
+    # s.toml's events and s.events.toml's rows were both report/s.events.csv; --junit over index.html won
+    d = tmp_path / "scn"
+    d.mkdir()
+    write(d, "s.toml", _passing())
+    write(d, "s.events.toml", _passing("events"))
+    assert main(["run", str(d), "--report", str(tmp_path / "r")]) == 2
+    (line,) = capsys.readouterr().err.strip().splitlines()
+    assert "s.events.csv is also" in line and "rename one of the scenario files" in line
+    assert main(["run", str(d / "s.toml"), "--report", str(tmp_path / "r"), "--junit",
+                 str(tmp_path / "r" / "index.html")]) == 2
+    assert "--junit" in capsys.readouterr().err and not (tmp_path / "r" / "index.html").exists()
