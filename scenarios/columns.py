@@ -27,7 +27,8 @@ class Column:
 
 _SIM = "tiremodel.hybrid.HybridSimulator.run"
 _RESULT = (
-    Column("t", "s", "time of the output row (the [simulation] output_step grid, and the stop)", _SIM),
+    Column("t", "s", "time of the row: the [simulation] output_step grid and the stop (TRAJ.csv: the plan's "
+           "collocation points, finer where it changes)", _SIM),
     Column("x", "m", "distance travelled by the hub, integral of V_x", "tiremodel.plants.QuarterCar (state x)"),
     Column("V_x", "m/s", "hub (vehicle) speed, positive forward", "tiremodel.plants.QuarterCar (state V_x)"),
     Column("Omega", "rad/s", "axle angular velocity, positive rolling forward", "tiremodel.plants (state Omega)"),
