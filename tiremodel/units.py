@@ -489,6 +489,13 @@ def _number(value: Any) -> float:
     return _finite(float(value))
 
 
+def _table_number(value: Any) -> float:
+    """An element of a ``{"value": [...], "unit": ...}`` table: a number in the table's unit."""
+    if isinstance(value, str):
+        raise _Rejected('is text, and the table\'s "unit" gives every value\'s unit: write the values as numbers')
+    return _number(value)
+
+
 def _number_text(text: str) -> float:
     """A string holding exactly one number, as a finite float."""
     match = _QUANTITY_RE.fullmatch(text)
@@ -558,7 +565,7 @@ def _elements(value: Any, kind: Kind) -> tuple[float, ...]:
         unit = value.get("unit", "")
         if not isinstance(unit, str):
             raise _Rejected('has a "unit" that is not a string')
-        items, convert = value["value"], _number
+        items, convert = value["value"], _table_number
     elif isinstance(value, str):
         match = _LIST_RE.fullmatch(value)
         if match is None:
