@@ -34,6 +34,10 @@ __all__ = ["SECTIONS", "Scenario", "load_scenario", "parse_scenario", "read_sect
 
 PLAUSIBLE: dict[str, tuple[float, float, str]] = {
     "tire.tire_radius": (1e-3, 10.0, "m"),
+    # a carcass's stiffness (a car's tire 1e5 to 1e7, a steel wheel on rail 1e9): beyond, the carcass's period is
+    # microseconds and a run takes minutes to end in IDAS's failure (k 1e12 with C 1e-6: 184 s for 0.04 s)
+    "tire.k_longitudinal": (1.0, 1e9, "N/m"),
+    "tire.C_longitudinal": (0.0, 1e7, "N*s/m"),
     "vehicle.mass": (1e-3, 1e6, "kg"),
     "vehicle.wheel_inertia": (1e-6, 1e5, "kg*m^2"),
     "vehicle.drag_area": (0.0, 1e3, "m^2"),
@@ -51,6 +55,8 @@ def _plausible(scn: Scenario, data: Mapping[str, Any]) -> None:
     vehicle = scn.vehicle
     values = {
         "tire.tire_radius": scn.tire.tire_radius,
+        "tire.k_longitudinal": scn.tire.k_longitudinal if scn.tire.enable_compliance else None,
+        "tire.C_longitudinal": scn.tire.C_longitudinal if scn.tire.enable_compliance else None,
         "vehicle.mass": vehicle.mass if vehicle else None,
         "vehicle.wheel_inertia": vehicle.wheel_inertia if vehicle else None,
         "vehicle.drag_area": vehicle.drag_area if vehicle else None,
@@ -108,7 +114,7 @@ def with_override(data: Mapping[str, Any], key: str, value: Any, file: str = "")
                             file, key)
     section, name = parts
     if section not in SECTIONS or SECTIONS[section] is None and section not in ("tire", "optimal_control",
-                                                                               "controller", "measurement"):
+                                                                               "controller", "measurement", "expect"):
         raise ScenarioError(f"grid key {key!r}: unknown section {section!r}", file, key)
     out.setdefault(section, {})
     if not isinstance(out[section], dict):

@@ -347,6 +347,8 @@ BAD_INPUTS: list[tuple[str, Any, list[str]]] = [
     ("speed-1e300", _bad(initial={"speed": 1e300}), ["initial.speed", "plausible"]),
     ("wheel-inertia-1e-300", _bad(vehicle={"wheel_inertia": 1e-300}), ["vehicle.wheel_inertia", "plausible"]),
     ("wheel-speed-5e4", _bad(initial={"wheel_speed": "5e4 rad/s"}), ["initial.wheel_speed", "[-10000, 10000] rad/s"]),
+    ("carcass-stiffness-1e12", _bad(tire={"enable_compliance": True, "k_longitudinal": 1e12}),
+     ["tire.k_longitudinal", "plausible range [1, 1e+09] N/m"]),
     # found by a review against scenario-format.md: each was accepted
     ("slip-bound-in-percent-for-an-absolute-slip", _bad(tire={"slip_friction_parameterization": "Absolute"},
                                                         expect={"max_abs_slip": "5 %"}),

@@ -241,3 +241,10 @@ def test_resume_refuses_a_file_another_scenario_wrote(case_file, tmp_path, capsy
     assert out.read_text().splitlines() == lines[:2]  # nothing added
     assert main(["sweep", str(case_file), *grid, "--out", str(out), "--workers", "1", "--resume"]) in (0, 1)
     assert len(_rows(out)) == 2
+
+
+def test_an_expect_bound_can_be_swept(case_file, tmp_path):
+    out = tmp_path / "r.csv"
+    assert main(["sweep", str(case_file), "--grid", "expect.min_mean_acceleration=0.1,30", "--out", str(out),
+                 "--workers", "1"]) == 1
+    assert [r["status"] for r in _rows(out)] == ["pass", "fail"]
