@@ -197,11 +197,14 @@ class _Run:
 class _QuietFailure:
     """A call whose failure's message, which CasADi prints through ``sys.stderr``, is dropped with the failure.
 
-    A stretch is first integrated from consistent derivatives; where IDACalcIC's
-    line search fails (a road's friction rising over a millimetre) the stretch is
-    retried from zero derivatives (:meth:`HybridSimulator._starts`), so the
-    message ("The linesearch algorithm failed with too small a step.") is not
-    the user's. A call that succeeds passes on whatever was written.
+    Every IDAS call is made through one: a failed call is retried (a stretch
+    from consistent derivatives first, then from zero ones,
+    :meth:`HybridSimulator._starts`; a failed step in halves), so IDAS's
+    message ("The linesearch algorithm failed with too small a step.",
+    "mxstep steps taken before reaching tout") is not the user's; the
+    failure that ends a run is reported as its SolverError, with IDAS's status.
+    (A stiff case printed 38 such lines before its one-line error.) A call that
+    succeeds passes on whatever was written.
     """
 
     def __init__(self, call: Callable[..., list[np.ndarray]]) -> None:
@@ -355,8 +358,7 @@ class HybridSimulator:
         key = ("idas", n, calc_ic, narrow, first_step if calc_ic else 0)
         f = self._buffered.get(key)
         if f is None:
-            call = BufferedFunction(self.integrator(n, calc_ic, narrow, first_step))
-            f = self._buffered[key] = _QuietFailure(call) if calc_ic else call
+            f = self._buffered[key] = _QuietFailure(BufferedFunction(self.integrator(n, calc_ic, narrow, first_step)))
         return f
 
     @staticmethod
