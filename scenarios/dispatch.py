@@ -188,16 +188,19 @@ def hybrid_figures(result: SimulationResult) -> dict[str, float | None]:
 
 
 def design_limits(scn: Scenario, summary: Mapping[str, Any] | None) -> list[str]:
-    """Warnings where an estimating controller meets what it is not designed for (README, "What a controller sees")."""
-    if not summary or summary.get("road") != "estimated":
+    """Warnings where a controller meets what it is not designed for (README, "What a controller sees").
+
+    The slip observer is the oracle's too, so these hold whatever the road setting.
+    """
+    if not summary:
         return []
     notes = []
     if scn.vehicle is not None and scn.vehicle.grade:
-        notes.append(f"{scn.file}: vehicle.grade: the estimating controller's model has no grade; it reads the "
+        notes.append(f"{scn.file}: vehicle.grade: the controller's model has no grade; its slip observer reads the "
                      "slope's force as road force (README, \"What a controller sees\")")
     if scn.tire.enable_compliance:
-        notes.append(f"{scn.file}: tire.enable_compliance: the estimating controller's slip observer assumes a rigid "
-                     "tire and reads the carcass's wind-up as slip (README, \"What a controller sees\")")
+        notes.append(f"{scn.file}: tire.enable_compliance: the controller's slip observer assumes a rigid tire and "
+                     "reads the carcass's wind-up as slip (README, \"What a controller sees\")")
     return notes
 
 

@@ -291,19 +291,20 @@ def test_the_oracle_is_handed_the_road_the_tire_has(model, mu_k):
     assert meas.mu_k == pytest.approx(mu_k, rel=1e-12)
 
 
+@pytest.mark.parametrize("road", ["estimated", "known"])  # (the oracle has the same slip observer)
 @pytest.mark.parametrize("section, key, value, named", [
-    ("vehicle", "grade", 0.05, "vehicle.grade: the estimating controller's model has no grade"),
-    ("tire", "enable_compliance", True, "tire.enable_compliance: the estimating controller's slip observer"),
+    ("vehicle", "grade", 0.05, "vehicle.grade: the controller's model has no grade"),
+    ("tire", "enable_compliance", True, "tire.enable_compliance: the controller's slip observer"),
 ])
-def test_an_estimating_controller_beyond_its_design_is_warned_of(tmp_path, capsys, section, key, value, named):
+def test_a_controller_beyond_its_design_is_warned_of(tmp_path, capsys, section, key, value, named, road):
     d = _data("traction/launch_snow_pi.toml", stop="0.05 s")
-    d[section][key] = value
+    d["controller"]["road"] = road
     path = tmp_path / "limit.toml"
+    path.write_text(dump_toml(d))
+    assert main(["simulate", str(path), "--out", str(tmp_path / "r.csv")]) == 0
+    assert "warning" not in capsys.readouterr().err
+    d[section][key] = value
     path.write_text(dump_toml(d))
     assert main(["simulate", str(path), "--out", str(tmp_path / "r.csv")]) == 0
     warnings = [ln for ln in capsys.readouterr().err.splitlines() if ln.startswith("warning: ")]
     assert len(warnings) == 1 and warnings[0].startswith(f"warning: {path}: {named}"), warnings
-    d["controller"]["road"] = "known"  # the oracle is handed the road: nothing to warn of
-    path.write_text(dump_toml(d))
-    assert main(["simulate", str(path), "--out", str(tmp_path / "r.csv")]) == 0
-    assert "warning" not in capsys.readouterr().err
