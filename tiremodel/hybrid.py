@@ -89,7 +89,6 @@ Controller = Callable[[float, dict[str, float]], float]
 """A sampled controller: (t [s], measurement) -> axle torque demand [N*m], held until the next sample."""
 
 
-
 @dataclass(frozen=True)
 class SolverOptions:
     """Settings of the hybrid simulator.

@@ -377,7 +377,7 @@ class ModeMachine:
         v_s = self.info(0.0, X, U)["v_kin"]
         v_tol = p.v_traction_threshold
         traction = p.initial_traction_state is InitialTractionState.TRACTION
-        if traction and self.model.can_lock or traction and abs(v_s) > v_tol:
+        if traction and (self.model.can_lock or abs(v_s) > v_tol):
             # (inconsistent velocities are an error on every plant, the rigid rig's too, which cannot hold
             # traction at all and slips from consistent ones)
             if abs(v_s) > v_tol:
