@@ -12,7 +12,10 @@ static load ``m*g``:
     wheel: the reference a slip is measured against), and ``V_hat``, the
     controller's speed, pulled towards ``r*Omega`` while the tire rolls (the
     encoder is the better speed in traction) and equal to ``V_ref`` while it slips. The road force is seen through the
-    hub equation, ``F_hat = m*a_x + hub_resistance(V, N)``. The tire is
+    hub equation, ``F_hat = m*a_x + hub_resistance(V, N) + G``, with ``G`` the slope's force, which the
+    controller is not told (control.md): where the tire rolls at the first sample, the wheel's and the hub's
+    equations differ by ``G*m/(m + J/r^2)``, and a difference beyond the force test's threshold is taken for
+    it (a grade is constant). The tire is
     judged slipping when the force is not the one that keeps it rolling under
     the torque applied over the last sample (``|F_hat - F_req(T)|``, which
     jumps by ``(mu_s - mu_k)*N`` at breakaway), or when ``r*Omega`` and
@@ -121,13 +124,16 @@ class SlipObserver:
         self.slip_threshold = self.v_tol + 4.0 * math.hypot(s_w, sigma_ref)
         self.force_threshold = max(0.01 * self.N0, 5.0 * self.mass * s_a)
         self.sigma_speed = math.hypot(s_v, s_w)
+        inertia = vehicle.wheel_inertia / self.r**2  # the wheel's mass at the contact [kg]
+        self._slope_factor = (self.mass + inertia) / self.mass  # G from the rolling mismatch -G*m/(m + J/r^2)
+        self._slope_share = inertia / (self.mass + inertia)  # of G, what the rolling tire's force carries
         self.reset()
 
         self.function = self._build()
         self._call = BufferedFunction(self.function)
         self.reset()
 
-    STATE = ("started", "V_hat", "V_ref", "a_prev", "kinematic", "slipping")
+    STATE = ("started", "V_hat", "V_ref", "a_prev", "kinematic", "slipping", "slope_force")
     """The observer's memory, in the order of :attr:`function`'s ``state``."""
 
     def reset(self) -> None:
@@ -159,9 +165,22 @@ class SlipObserver:
         V_ref = ca.if_else(started, s[2], first) + 0.5 * dt * (a_prev + a_x)
         V_ref = V_ref + self.gain_ref * (V_x - V_ref)
         V = V_hat + dt * a_x
-        F_x = self.mass * a_x + self._resistance(V, self.N0)
         # a brake opposes the rotation
-        F_req = self._required(V, ca.if_else(ca.logic_or(torque >= 0, Omega >= 0), torque, -torque), self.N0)
+        F_req_flat = self._required(V, ca.if_else(ca.logic_or(torque >= 0, Omega >= 0), torque, -torque), self.N0)
+        F_hub = self.mass * a_x + self._resistance(V, self.N0)
+        # the slope's force G on the hub, which the model (the vehicle's own parameters, no grade) does not know:
+        # while the tire rolls the wheel and hub equations see it, F_hub - F_req_flat = -G*m/(m + J/r^2); taken
+        # at the first sample if the tire rolls there (a grade is constant; followed sample by sample, a_x's noise
+        # through it moved the noisy headline figures by up to 0.2 s and 0.7 %)
+        mismatch = F_hub - F_req_flat
+        rolling_first = ca.fabs(V_x - r * Omega) < self.v_tol + 4.0 * self.sigma_speed
+        G_seen = -mismatch * self._slope_factor
+        # (a first sample's force mismatch within the force test's threshold is noise, not a slope)
+        G = ca.if_else(started, s[6], ca.if_else(ca.logic_and(rolling_first, ca.fabs(G_seen) > self.force_threshold),
+                                                 G_seen, 0.0))
+        # the road force and the rolling one, the slope's force included
+        F_x = F_hub + G
+        F_req = F_req_flat + G * self._slope_share
         # the force tells at once (it drops by (mu_s - mu_k)*N at breakaway); the speeds tell a slip the
         # force does not (a small drop on ice under noise, a torque near the kinetic balance)
         kinematic = ca.fabs(r * Omega - V_ref) > self.slip_threshold
@@ -171,7 +190,7 @@ class SlipObserver:
         rolling = V + self.gain_wheel * (r * Omega - V)  # rolling: r*Omega = V_x, so both estimates are one
         V_out = ca.if_else(slipping, V_ref, rolling)
         Omega_out = ca.if_else(slipping, Omega, rolling / r)
-        new = ca.vertcat(1.0, V_out, V_ref, a_x, kinematic, slipping)
+        new = ca.vertcat(1.0, V_out, V_ref, a_x, kinematic, slipping, G)
         observed = ca.vertcat(V_out, Omega_out, F_x, F_req, slipping, dynamic)
         return ca.Function("slip_observer", [s, m, torque], [new, observed],
                            ["state", "measurement", "torque"], ["next", "observed"])

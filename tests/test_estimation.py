@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 import tomllib
 from pathlib import Path
 
@@ -293,7 +294,7 @@ def test_the_oracle_is_handed_the_road_the_tire_has(model, mu_k):
 
 @pytest.mark.parametrize("road", ["estimated", "known"])  # (the oracle has the same slip observer)
 @pytest.mark.parametrize("section, key, value, named", [
-    ("vehicle", "grade", 0.05, "vehicle.grade: the controller's model has no grade"),
+    ("vehicle", "grade", 0.05, "vehicle.grade: the controller is not told the grade"),
     ("tire", "enable_compliance", True, "tire.enable_compliance: the controller's slip observer"),
 ])
 def test_a_controller_beyond_its_design_is_warned_of(tmp_path, capsys, section, key, value, named, road):
@@ -308,3 +309,31 @@ def test_a_controller_beyond_its_design_is_warned_of(tmp_path, capsys, section, 
     assert main(["simulate", str(path), "--out", str(tmp_path / "r.csv")]) == 0
     warnings = [ln for ln in capsys.readouterr().err.splitlines() if ln.startswith("warning: ")]
     assert len(warnings) == 1 and warnings[0].startswith(f"warning: {path}: {named}"), warnings
+
+
+@pytest.mark.parametrize("grade", [-0.1, 0.1])
+def test_on_a_slope_the_belief_is_the_road_s(grade):
+    # the grade withheld, the slope's force is taken at the first sample (it was read as road force: 0.099 uphill,
+    # no breakaway ever seen downhill); control.md's band after the first breakaway holds
+    d = _data("traction/launch_snow_mpc_high.toml", stop="1.5 s")
+    d["vehicle"]["grade"] = grade
+    res, summary = simulate_closed_loop(parse_scenario(d, "slope.toml"))
+    belief = summary["belief"]
+    assert belief["breakaways"] >= 1
+    assert abs(belief["mu_k_est"] - 0.2 * math.cos(math.atan(grade))) <= 0.02
+    assert abs(belief["mu_s_est"] - 0.3 * math.cos(math.atan(grade))) <= 0.03
+
+
+def test_the_first_sample_measures_the_settled_initial_state():
+    # at t0 the controller was handed a_x of the state vector's defaults (the brake holding the wheel): a car
+    # rolling from rest down a 10 % slope read a_x = 0; it reads the slope's pull, as the plant has it
+    d = _data("traction/launch_snow_mpc_high.toml", stop="0.02 s")
+    d["vehicle"]["grade"] = 0.1
+    d.pop("controller")
+    d.pop("measurement", None)
+    scn = parse_scenario(d, "slope.toml")
+    seen = []
+    build_simulator(scn).run(scn.initial, scn.inputs, scn.stop_time, scn.output_step,
+                             controller=lambda t, m: seen.append(m) or 0.0, sample_time=0.01)
+    m, J, r = 400.0, 1.2, 0.31
+    assert seen[0]["a_x"] == pytest.approx(-9.80665 * math.sin(math.atan(0.1)) * m / (m + J / r**2), rel=1e-9)

@@ -579,12 +579,16 @@ class HybridSimulator:
             log.t_segment = ta
             # a run that starts at rest or backwards is judged stopped only from its first output step on
             log.disarmed = frozenset({i_stop}) if s == 0 and i_stop is not None and initial.speed <= 0 else frozenset()
+            if s == 0:  # the modes at t0 (initial_traction_state, the brake), under the torque held so far
+                X, _ = self.machine.initial(log, X, self._inputs(inputs, ta, X[i_x], held))
             if controller is not None and _is_sample(ta, sample_time):
+                # the controller measures the state as the plant has it (at t0 too: its modes settled, not the
+                # state vector's defaults, a wheel held by the brake)
                 held = float(controller(ta, self.measure(X, self._inputs(inputs, ta, X[i_x], held))))
                 if not math.isfinite(held):
                     raise SolverError(f"t = {ta:.6g} s: the controller returned a torque of {held}", ta)
             U = self._inputs(inputs, ta, X[i_x], held)
-            X, U = self.machine.initial(log, X, U) if s == 0 else self.machine.settle_at_step(log, X, U)
+            X, U = self.machine.settle_at_step(log, X, U)
             if log.stop is not None:
                 self._store_stop(run, U)
                 return
