@@ -337,3 +337,20 @@ def test_the_first_sample_measures_the_settled_initial_state():
                              controller=lambda t, m: seen.append(m) or 0.0, sample_time=0.01)
     m, J, r = 400.0, 1.2, 0.31
     assert seen[0]["a_x"] == pytest.approx(-9.80665 * math.sin(math.atan(0.1)) * m / (m + J / r**2), rel=1e-9)
+
+
+@pytest.mark.parametrize("grade", [0.0, 0.1])
+def test_a_car_at_rest_under_a_brake_is_held_from_t0_in_closed_loop_as_open(grade):
+    # the baseline passes the driver's demand through until a breakaway: its run is the open loop's. Settling t0
+    # before the first sample (for its measurement) once left the brake unapplied at t0: F_x -3.2 kN at rest
+    d = _data("traction/launch_snow_pi.toml", stop="0.05 s")
+    d["input"]["torque"] = "-1000 N*m"
+    d["vehicle"]["grade"] = grade
+    closed, _ = simulate_closed_loop(parse_scenario(d, "rest.toml"))
+    d.pop("controller")
+    d.pop("measurement", None)
+    open_loop = simulate(parse_scenario(d, "rest.toml"))
+    for c in ("T", "brake"):
+        np.testing.assert_array_equal(closed.signals[c], open_loop.signals[c], err_msg=c)
+    for c in ("F_x", "V_x"):  # (the samples restart IDAS: round-off)
+        np.testing.assert_allclose(closed.signals[c], open_loop.signals[c], rtol=1e-9, atol=1e-9, err_msg=c)

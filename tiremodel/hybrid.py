@@ -579,16 +579,18 @@ class HybridSimulator:
             log.t_segment = ta
             # a run that starts at rest or backwards is judged stopped only from its first output step on
             log.disarmed = frozenset({i_stop}) if s == 0 and i_stop is not None and initial.speed <= 0 else frozenset()
-            if s == 0:  # the modes at t0 (initial_traction_state, the brake), under the torque held so far
-                X, _ = self.machine.initial(log, X, self._inputs(inputs, ta, X[i_x], held))
             if controller is not None and _is_sample(ta, sample_time):
-                # the controller measures the state as the plant has it (at t0 too: its modes settled, not the
-                # state vector's defaults, a wheel held by the brake)
-                held = float(controller(ta, self.measure(X, self._inputs(inputs, ta, X[i_x], held))))
+                # the controller measures the state as the plant has it: at t0 its modes settled under the torque
+                # held so far (on a log of its own: the run's t0 is settled below, under the controller's torque),
+                # not the state vector's defaults (a wheel held by the brake: a car rolling down a slope read 0)
+                seen = X if s else self.machine.initial(EventLog(t0=log.t0, t_segment=ta, inputs_at=log.inputs_at,
+                                                                 disarmed=log.disarmed),
+                                                        X, self._inputs(inputs, ta, X[i_x], held))[0]
+                held = float(controller(ta, self.measure(seen, self._inputs(inputs, ta, X[i_x], held))))
                 if not math.isfinite(held):
                     raise SolverError(f"t = {ta:.6g} s: the controller returned a torque of {held}", ta)
             U = self._inputs(inputs, ta, X[i_x], held)
-            X, U = self.machine.settle_at_step(log, X, U)
+            X, U = self.machine.initial(log, X, U) if s == 0 else self.machine.settle_at_step(log, X, U)
             if log.stop is not None:
                 self._store_stop(run, U)
                 return
