@@ -310,10 +310,6 @@ def _check_report_paths(files: Sequence[Path], report: Path, junit: str | None) 
 
     seen: dict[Path, str] = {(report / "index.html").resolve(): "--report's index.html",
                              (report / "report.json").resolve(): "--report's report.json"}
-    if junit:
-        where = Path(junit).resolve()
-        if where in seen:
-            raise CommandError(f"--junit {junit}: is also {seen[where]}; it would be overwritten; choose another path")
     for f, stem in report_stems(files).items():
         for suffix in REPORT_SUFFIXES:
             where = (report / f"{stem}{suffix}").resolve()
@@ -321,6 +317,9 @@ def _check_report_paths(files: Sequence[Path], report: Path, junit: str | None) 
                 raise CommandError(f"--report {report}: {f}'s {stem}{suffix} is also {seen[where]}; one would "
                                    "overwrite the other; rename one of the scenario files")
             seen[where] = f"{f}'s {stem}{suffix}"
+    if junit and Path(junit).resolve() in seen:
+        raise CommandError(f"--junit {junit}: is also {seen[Path(junit).resolve()]}; it would be overwritten; choose "
+                           "another path")
 
 
 def _cmd_run(args: argparse.Namespace) -> int:

@@ -196,9 +196,9 @@ def design_limits(scn: Scenario, summary: Mapping[str, Any] | None) -> list[str]
         return []
     notes = []
     if scn.vehicle is not None and scn.vehicle.grade:
+        mpc = "; its MPC's prediction has none" if scn.controller_type == "mpc" else ""
         notes.append(f"{scn.file}: vehicle.grade: the controller is not told the grade; its slip observer takes the "
-                     "slope's force from its first sample, its MPC's prediction has none (README, \"What a controller "
-                     "sees\")")
+                     f"slope's force from its first sample{mpc} (README, \"What a controller sees\")")
     if scn.tire.enable_compliance:
         notes.append(f"{scn.file}: tire.enable_compliance: the controller's slip observer assumes a rigid tire and "
                      "reads the carcass's wind-up as slip (README, \"What a controller sees\")")

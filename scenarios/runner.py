@@ -192,7 +192,7 @@ def _write_report(scn: Any, result: Any, plan: Any, summary: dict[str, Any] | No
     base = report / stem
     base.parent.mkdir(parents=True, exist_ok=True)
     rel = Path(stem)
-    result.write_csv(base.with_suffix(".csv"))
+    result.write_csv(Path(f"{base}.csv"))  # (not with_suffix: a stem a.x would be written a.csv)
     result.write_events_csv(Path(f"{base}.events.csv"))
     outputs = {"csv": f"{rel}.csv", "events": f"{rel}.events.csv", "figure": f"{rel}.png"}
     slip = scn.tire.slip_friction_parameterization.value.lower()

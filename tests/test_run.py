@@ -420,3 +420,17 @@ def test_report_files_that_would_be_one_path_are_refused_before_any_work(tmp_pat
     assert main(["run", str(d / "s.toml"), "--report", str(tmp_path / "r"), "--junit",
                  str(tmp_path / "r" / "index.html")]) == 2
     assert "--junit" in capsys.readouterr().err and not (tmp_path / "r" / "index.html").exists()
+
+
+def test_a_junit_path_on_a_scenario_s_report_file_and_dotted_stems_keep_their_files(tmp_path, capsys):
+    d = tmp_path / "scn"
+    d.mkdir()
+    write(d, "a.x.toml", _passing("x"))
+    write(d, "a.y.toml", _passing("y"))
+    report = tmp_path / "r"
+    assert main(["run", str(d / "a.x.toml"), "--report", str(report), "--junit", str(report / "a.x.csv")]) == 2
+    assert "--junit" in capsys.readouterr().err
+    assert main(["run", str(d), "--report", str(report)]) == 0
+    rows = json.loads((report / "report.json").read_text())
+    assert sorted(r["outputs"]["csv"] for r in rows) == ["a.x.csv", "a.y.csv"]
+    assert all((report / r["outputs"]["csv"]).is_file() for r in rows)  # a.x was written a.csv, for both
