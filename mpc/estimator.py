@@ -156,7 +156,8 @@ class SlipObserver:
         torque = ca.SX.sym("torque")
         V_x, Omega, a_x = m[0], m[1], m[2]
         # the first sample: rolling unless the two speeds differ by more than the speed sensor's noise
-        first = ca.if_else(ca.fabs(V_x - r * Omega) < self.v_tol + 4.0 * self.sigma_speed, r * Omega, V_x)
+        rolling_first = ca.fabs(V_x - r * Omega) < self.v_tol + 4.0 * self.sigma_speed
+        first = ca.if_else(rolling_first, r * Omega, V_x)
         started = s[0]
         V_hat = ca.if_else(started, s[1], first)
         a_prev = ca.if_else(started, s[3], a_x)
@@ -173,7 +174,6 @@ class SlipObserver:
         # at the first sample if the tire rolls there (a grade is constant; followed sample by sample, a_x's noise
         # through it moved the noisy headline figures by up to 0.2 s and 0.7 %)
         mismatch = F_hub - F_req_flat
-        rolling_first = ca.fabs(V_x - r * Omega) < self.v_tol + 4.0 * self.sigma_speed
         G_seen = -mismatch * self._slope_factor
         # (a first sample's force mismatch within the force test's threshold is noise, not a slope)
         G = ca.if_else(started, s[6], ca.if_else(ca.logic_and(rolling_first, ca.fabs(G_seen) > self.force_threshold),

@@ -300,18 +300,14 @@ def _workers(value: str) -> int:
     return n
 
 
-REPORT_SUFFIXES = (".csv", ".events.csv", ".png", ".summary.json", ".plan.csv")
-"""The files ``run --report`` writes for a scenario, after its stem (:func:`scenarios.runner.report_stems`)."""
-
-
 def _check_report_paths(files: Sequence[Path], report: Path, junit: str | None) -> None:
     """Refuse, before any work starts, two of ``run --report``'s files (or --junit) that would be one path."""
-    from .runner import report_stems
+    from .runner import REPORT_FILES, report_stems
 
     seen: dict[Path, str] = {(report / "index.html").resolve(): "--report's index.html",
                              (report / "report.json").resolve(): "--report's report.json"}
     for f, stem in report_stems(files).items():
-        for suffix in REPORT_SUFFIXES:
+        for suffix in REPORT_FILES.values():
             where = (report / f"{stem}{suffix}").resolve()
             if where in seen:
                 raise CommandError(f"--report {report}: {f}'s {stem}{suffix} is also {seen[where]}; one would "

@@ -159,7 +159,7 @@ def validate(scn: Scenario) -> None:
     ScenarioError
         Naming the file and the key.
     """
-    parse_expectations(scn.expect, scn.file, absolute_slip=scn.absolute_slip)
+    parse_expectations(scn.expect, scn.file, slip_kind=scn.tire.slip_kind)
     validate_sections(scn.controller, scn.measurement, scn.optimal_control, scn.file)
     qp_solver = scn.controller.get("qp_solver")
     if qp_solver is not None:

@@ -144,7 +144,7 @@ _RANGES: dict[str, tuple[float, float]] = {
 """The values a figure can take (the others: any): a bound outside them can never be met."""
 
 
-def parse_expectations(expect: Mapping[str, Any], file: str, *, absolute_slip: bool = False) -> dict[str, Any]:
+def parse_expectations(expect: Mapping[str, Any], file: str, *, slip_kind: Kind = Kind.DIMENSIONLESS) -> dict[str, Any]:
     """Check the ``[expect]`` keys and convert their bounds to SI.
 
     Raises
@@ -170,7 +170,7 @@ def parse_expectations(expect: Mapping[str, Any], file: str, *, absolute_slip: b
             allowed = ", ".join(["final_mode", *CHECKS])
             raise ScenarioError(f"{name}: unknown expectation; allowed: {allowed}", file, name)
         # |S| is dimensionless as a relative slip, an angular velocity as an absolute one (tire-model.md, section 4)
-        kind = Kind.ANGULAR_VELOCITY if key == "max_abs_slip" and absolute_slip else check.kind
+        kind = slip_kind if key == "max_abs_slip" else check.kind
         try:
             out[key] = to_si(raw, kind, name)
         except ParameterError as exc:
@@ -188,7 +188,7 @@ def parse_expectations(expect: Mapping[str, Any], file: str, *, absolute_slip: b
 
 
 def check_expectations(result: SimulationResult, expect: Mapping[str, Any], file: str, *,
-                       absolute_slip: bool = False) -> tuple[bool, list[str]]:
+                       slip_kind: Kind = Kind.DIMENSIONLESS) -> tuple[bool, list[str]]:
     """Compare a run with its ``[expect]`` section.
 
     Returns
@@ -197,7 +197,7 @@ def check_expectations(result: SimulationResult, expect: Mapping[str, Any], file
     lines : list of str
         One ``figure = value op bound`` text per check, failures marked ``FAIL``.
     """
-    bounds = parse_expectations(expect, file, absolute_slip=absolute_slip)
+    bounds = parse_expectations(expect, file, slip_kind=slip_kind)
     figures = measure(result)
     ok = True
     lines: list[str] = []

@@ -17,7 +17,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 from tiremodel.errors import ParameterError, ScenarioError, spell, suggest
-from tiremodel.options import FrictionModel, SlipParameterization
+from tiremodel.options import FrictionModel
 from tiremodel.parameters import IgnoredParameterWarning, TireParameters
 from tiremodel.profiles import PLAUSIBLE as ENGINE_PLAUSIBLE
 from tiremodel.profiles import Basis, Profile, ProfileInterpolation
@@ -330,7 +330,7 @@ def parse_scenario(data: Mapping[str, Any], file: str = "<scenario>") -> Scenari
         notes.append(f"{file}: [measurement] is ignored: there is no controller to read the sensors")
     expect = rd.section("expect")
     # its bounds and their units (checked again by dispatch.validate)
-    parse_expectations(expect, file, absolute_slip=tire.slip_friction_parameterization is SlipParameterization.ABSOLUTE)
+    parse_expectations(expect, file, slip_kind=tire.slip_kind)
     optimal_control = rd.section("optimal_control")
     from .dispatch import validate_sections  # the controllers' sections: their keys and units, no engine
 

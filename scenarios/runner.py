@@ -170,7 +170,7 @@ def _run_file(file: str, report: str | Path | None, stem: str, start: float) -> 
             failed.outputs = _write_report(scn, partial, None, failed.summary, scn.name, Path(report), stem)
         failed.seconds = time.perf_counter() - start
         return failed
-    ok, checks = check_expectations(outcome.result, scn.expect, scn.file, absolute_slip=scn.absolute_slip)
+    ok, checks = check_expectations(outcome.result, scn.expect, scn.file, slip_kind=scn.tire.slip_kind)
     run = ScenarioRun(file, "pass" if ok else "fail", EXIT_OK if ok else EXIT_FAILED, name=outcome.title,
                       description=str(scn.data.get("description", "")).strip(), kind=outcome.kind.value,
                       checks=checks if scn.expect else ["no [expect]"], figures=_finite(measure(outcome.result)),
@@ -182,6 +182,12 @@ def _run_file(file: str, report: str | Path | None, stem: str, start: float) -> 
     return run
 
 
+REPORT_FILES = {"csv": ".csv", "events": ".events.csv", "figure": ".png", "plan": ".plan.csv",
+                "summary": ".summary.json"}
+"""The files ``run --report`` writes for a scenario: what each is, and its name after the scenario's stem
+(:func:`report_stems`; the stem and the suffix joined as text: a stem ``a.x`` is not ``a.csv``)."""
+
+
 def _write_report(scn: Any, result: Any, plan: Any, summary: dict[str, Any] | None, title: str, report: Path,
                   stem: str) -> dict[str, str]:
     """A scenario's files under ``report/stem``: its rows, events, plan, summary and figure; their relative paths."""
@@ -189,25 +195,25 @@ def _write_report(scn: Any, result: Any, plan: Any, summary: dict[str, Any] | No
 
     from .figures import plot_plan, plot_result
 
-    base = report / stem
-    base.parent.mkdir(parents=True, exist_ok=True)
-    rel = Path(stem)
-    result.write_csv(Path(f"{base}.csv"))  # (not with_suffix: a stem a.x would be written a.csv)
-    result.write_events_csv(Path(f"{base}.events.csv"))
-    outputs = {"csv": f"{rel}.csv", "events": f"{rel}.events.csv", "figure": f"{rel}.png"}
+    (report / stem).parent.mkdir(parents=True, exist_ok=True)
+    outputs = {key: f"{stem}{REPORT_FILES[key]}" for key in ("csv", "events", "figure")}
+    if plan is not None:
+        outputs["plan"] = f"{stem}{REPORT_FILES['plan']}"
+    if summary is not None:
+        outputs["summary"] = f"{stem}{REPORT_FILES['summary']}"
+    path = {key: report / name for key, name in outputs.items()}
+    result.write_csv(path["csv"])
+    result.write_events_csv(path["events"])
     slip = scn.tire.slip_friction_parameterization.value.lower()
     if plan is not None:
-        plan.write_csv(Path(f"{base}.plan.csv"))
-        outputs["plan"] = f"{rel}.plan.csv"
-        plot_plan(plan, result, Path(f"{base}.png"), title=title,
-                  ideal_distance=(summary or {}).get("ideal_distance_m"), slip=slip)
+        plan.write_csv(path["plan"])
+        plot_plan(plan, result, path["figure"], title=title, ideal_distance=(summary or {}).get("ideal_distance_m"),
+                  slip=slip)
     else:
         demand = scn.inputs["T"].value(result.t) if "T" in scn.inputs else None
-        plot_result(result, Path(f"{base}.png"), title=title, tire_radius=scn.tire.tire_radius, demand=demand,
-                    slip=slip)
+        plot_result(result, path["figure"], title=title, tire_radius=scn.tire.tire_radius, demand=demand, slip=slip)
     if summary is not None:
-        Path(f"{base}.summary.json").write_text(json.dumps(summary, indent=2, default=str) + "\n")
-        outputs["summary"] = f"{rel}.summary.json"
+        path["summary"].write_text(json.dumps(summary, indent=2, default=str) + "\n")
     return outputs
 
 

@@ -162,7 +162,7 @@ def case_row(case: Case, file: str, warm: Any = None) -> tuple[dict[str, Any], A
         kind = SOLVER_FAILURE if isinstance(err, SolverError) else BAD_INPUT
         row.update(status="error", message=f"{kind}: {err}".replace("\n", " "))
     else:
-        ok, lines = check_expectations(outcome.result, scn.expect, scn.file, absolute_slip=scn.absolute_slip)
+        ok, lines = check_expectations(outcome.result, scn.expect, scn.file, slip_kind=scn.tire.slip_kind)
         fig = measure(outcome.result)
         row.update({name: fig[name] for name in SWEEP_FIGURES})
         row.update(status="pass" if ok else "fail", message="; ".join(line for line in lines if "FAIL" in line))

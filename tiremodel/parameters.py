@@ -250,7 +250,7 @@ class TireParameters:
             if not isinstance(value, bool):
                 raise ParameterError(f.name, value, "must be a boolean (true or false)")
             return value
-        kind = meta["kind"] or self._slip_kind
+        kind = meta["kind"] or self.slip_kind
         if meta.get("vector"):
             return vector_to_si(value, kind, f.name)
         if value is None and f.default is None:
@@ -258,8 +258,9 @@ class TireParameters:
         return to_si(value, kind, f.name)
 
     @property
-    def _slip_kind(self) -> Kind:
-        """The kind of the slip S: an angular velocity when Absolute, a pure number when Relative."""
+    def slip_kind(self) -> Kind:
+        """The kind of the slip S: an angular velocity when Absolute, a pure number when Relative (a bound on |S|
+        is in it too)."""
         if self.slip_friction_parameterization is SlipParameterization.ABSOLUTE:
             return Kind.ANGULAR_VELOCITY
         return Kind.DIMENSIONLESS

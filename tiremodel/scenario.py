@@ -85,13 +85,6 @@ class Scenario:
         return self.vehicle is None
 
     @property
-    def absolute_slip(self) -> bool:
-        """Whether the slip S is absolute [rad/s], else relative (dimensionless): what a bound on |S| is in."""
-        from .options import SlipParameterization
-
-        return self.tire.slip_friction_parameterization is SlipParameterization.ABSOLUTE
-
-    @property
     def controller_type(self) -> str:
         """``"none"``, ``"pi"`` or ``"mpc"``."""
         return str(self.controller.get("type", "none")).lower()
